@@ -1,0 +1,21 @@
+# Two entry points: `make demo` (the main job) and `make test`; both create .venv when missing.
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+
+.PHONY: demo test bench
+
+$(BIN)/mission-service: pyproject.toml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	touch $@
+
+demo: $(BIN)/mission-service
+	$(BIN)/mission-service demo --out out/demo
+
+test: $(BIN)/mission-service
+	$(BIN)/python -m pytest
+
+bench: $(BIN)/mission-service
+	for b in bench/*.py; do $(BIN)/python $$b || exit 1; done

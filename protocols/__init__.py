@@ -1,0 +1,1 @@
+"""Wire formats and clients: MAVLink missions and files, Zenoh keys and schemas."""
