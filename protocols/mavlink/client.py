@@ -269,7 +269,7 @@ class _Upload(_Operation):
             if msg.type != mavlink.MAV_MISSION_ACCEPTED:
                 self.fail(MissionAckError(self.vehicle.system_id, "upload", msg.type))
             elif self.highest_sent == len(self.items) - 1:
-                self.vehicle._mission_total = len(self.items)
+                self.vehicle._new_mission(len(self.items))
                 self.finish()
             # else: an ACCEPTED left over from an earlier transfer; not ours.
 
@@ -375,7 +375,7 @@ class _Clear(_Operation):
                 MISSION, mavlink.MAV_MISSION_TYPE_ALL):
             return
         if msg.type == mavlink.MAV_MISSION_ACCEPTED:
-            self.vehicle._mission_total = 0
+            self.vehicle._new_mission(0)
             self.finish()
         else:
             self.fail(MissionAckError(self.vehicle.system_id, "clear", msg.type))
@@ -630,6 +630,11 @@ class Vehicle:
         self.command(mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH)
 
     # -- I/O thread side ----------------------------------------------------------------
+
+    def _new_mission(self, total: int) -> None:
+        """The vehicle accepted a new mission: progress starts over."""
+        self._mission_total = total
+        self._reached = -1
 
     def _on_message(self, msg: MAVLinkMessage, now: float) -> None:
         kind = msg.get_type()

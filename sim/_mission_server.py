@@ -1,0 +1,290 @@
+"""The vehicle side of the MAVLink mission protocol, for the simulated autopilot.
+
+Upload (the vehicle pulls each item with MISSION_REQUEST_INT and re-requests a lost
+one after ``item_timeout_s``, ending every transfer with a MISSION_ACK), download,
+clear (MISSION_COUNT 0 or MISSION_CLEAR_ALL) and set-current. One partner at a time:
+another ground station that starts a transfer while one runs is answered
+MAV_MISSION_DENIED. Items are validated as they arrive and a bad one ends the upload
+with the matching NACK; the stored mission is only replaced once a whole new one has
+been accepted.
+
+The server does no I/O: :meth:`MissionServer.handle` takes each decoded message and
+:meth:`MissionServer.tick` the time; replies go out through the ``send`` callable.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from protocols.mavlink._dialect import mavlink
+from protocols.mavlink.items import MissionItem
+
+MISSION = mavlink.MAV_MISSION_TYPE_MISSION
+
+# Frames 3 and 6 are both "relative altitude" (6 is the deprecated *_INT spelling);
+# a position-less command may also use MAV_FRAME_MISSION.
+RELATIVE_FRAMES = frozenset({mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                             mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT})
+_POSITIONAL_COMMANDS = frozenset({
+    mavlink.MAV_CMD_NAV_WAYPOINT, mavlink.MAV_CMD_NAV_LOITER_UNLIM,
+    mavlink.MAV_CMD_NAV_LOITER_TIME, mavlink.MAV_CMD_NAV_LAND, mavlink.MAV_CMD_NAV_TAKEOFF,
+})
+_FRAMELESS_COMMANDS = frozenset({mavlink.MAV_CMD_DO_CHANGE_SPEED,
+                                 mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH})
+SUPPORTED_COMMANDS = _POSITIONAL_COMMANDS | _FRAMELESS_COMMANDS
+
+Send = Callable[[mavlink.MAVLink_message, tuple], None]
+"""``send(message, address)``: put one message on the wire to a partner's address."""
+
+
+@dataclass
+class _Transfer:
+    """One transfer in progress with one partner."""
+
+    kind: str  # "upload" or "download"
+    partner: tuple[int, int]
+    address: tuple
+    count: int
+    last_activity: float
+    items: list[MissionItem] = field(default_factory=list)
+    last_request: float = 0.0
+
+
+def validate_item(item: MissionItem) -> int:
+    """The MAV_MISSION_RESULT for one uploaded item: ACCEPTED or the reason to refuse it."""
+    if item.command not in SUPPORTED_COMMANDS:
+        return mavlink.MAV_MISSION_UNSUPPORTED
+    if item.command in _POSITIONAL_COMMANDS:
+        if item.frame not in RELATIVE_FRAMES:
+            return mavlink.MAV_MISSION_UNSUPPORTED_FRAME
+        if not -90.0 <= item.latitude_deg <= 90.0:
+            return mavlink.MAV_MISSION_INVALID_PARAM5_X
+        if not -180.0 <= item.longitude_deg <= 180.0:
+            return mavlink.MAV_MISSION_INVALID_PARAM6_Y
+    elif item.frame not in RELATIVE_FRAMES | {mavlink.MAV_FRAME_MISSION}:
+        return mavlink.MAV_MISSION_UNSUPPORTED_FRAME
+    if item.command == mavlink.MAV_CMD_DO_CHANGE_SPEED and not item.param2 > 0.0:
+        return mavlink.MAV_MISSION_INVALID_PARAM2
+    if item.command == mavlink.MAV_CMD_NAV_WAYPOINT and item.param2 < 0.0:
+        return mavlink.MAV_MISSION_INVALID_PARAM2
+    return mavlink.MAV_MISSION_ACCEPTED
+
+
+class MissionServer:
+    """The mission store of one vehicle and the protocol that fills and reads it.
+
+    Parameters
+    ----------
+    send
+        ``send(message, address)``.
+    max_items
+        Largest mission accepted; a longer MISSION_COUNT is answered MAV_MISSION_NO_SPACE.
+    item_timeout_s
+        Wall seconds before a lost item is requested again.
+    transfer_timeout_s
+        Wall seconds without progress after which a transfer is abandoned (an upload
+        with MAV_MISSION_OPERATION_CANCELLED).
+    on_change
+        Called with ``"mission"`` (a new mission was accepted, or it was cleared) or
+        ``"current"`` (a partner asked to set the current item; answered or refused,
+        MISSION_CURRENT is due).
+    """
+
+    def __init__(
+        self,
+        send: Send,
+        *,
+        max_items: int = 1000,
+        item_timeout_s: float = 0.25,
+        transfer_timeout_s: float = 5.0,
+        on_change: Callable[[str], None] = lambda kind: None,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self._send = send
+        self._max_items = max_items
+        self._item_timeout_s = item_timeout_s
+        self._transfer_timeout_s = transfer_timeout_s
+        self._on_change = on_change
+        self._clock = clock
+        self._transfer: _Transfer | None = None
+        self._last_upload: tuple[tuple[int, int], int, float] | None = None
+        self.mission: list[MissionItem] = []
+        self.current = 0
+        self.system_id = 0
+        self.component_id = 0
+
+    # -- entry points -------------------------------------------------------------------
+
+    def handle(self, msg: mavlink.MAVLink_message, address: tuple) -> bool:
+        """Process one message from ``address``; False when it is not a mission message."""
+        handler = self._HANDLERS.get(msg.get_type())
+        if handler is None:
+            return False
+        target = (getattr(msg, "target_system", self.system_id),
+                  getattr(msg, "target_component", self.component_id))
+        if target[0] != self.system_id or target[1] not in (self.component_id, 0):
+            return True
+        handler(self, msg, (msg.get_srcSystem(), msg.get_srcComponent()), address)
+        return True
+
+    def tick(self) -> None:
+        """Re-request a lost item, or abandon a transfer that stopped making progress."""
+        t = self._transfer
+        if t is None:
+            return
+        now = self._clock()
+        if now - t.last_activity > self._transfer_timeout_s:
+            self._transfer = None
+            if t.kind == "upload":
+                self._ack(t.partner, t.address, mavlink.MAV_MISSION_OPERATION_CANCELLED)
+        elif t.kind == "upload" and now - t.last_request >= self._item_timeout_s:
+            self._request(t, now)
+
+    def set_current(self, seq: int) -> bool:
+        """Make ``seq`` the current item; False (and nothing changes) when out of range."""
+        if not 0 <= seq < len(self.mission):
+            return False
+        self.current = seq
+        return True
+
+    @property
+    def busy(self) -> bool:
+        """Whether a transfer is in progress."""
+        return self._transfer is not None
+
+    # -- helpers ------------------------------------------------------------------------
+
+    def _ack(self, partner: tuple[int, int], address: tuple, result: int,
+             mission_type: int = MISSION) -> None:
+        self._send(mavlink.MAVLink_mission_ack_message(partner[0], partner[1], result,
+                                                       mission_type), address)
+
+    def _request(self, t: _Transfer, now: float) -> None:
+        t.last_request = now
+        self._send(mavlink.MAVLink_mission_request_int_message(
+            t.partner[0], t.partner[1], len(t.items), MISSION), t.address)
+
+    def _refuse_if_busy(self, partner: tuple[int, int], address: tuple, mission_type: int) -> bool:
+        t = self._transfer
+        if t is not None and t.partner != partner:
+            self._ack(partner, address, mavlink.MAV_MISSION_DENIED, mission_type)
+            return True
+        return False
+
+    # -- upload -------------------------------------------------------------------------
+
+    def _on_count(self, msg, partner, address) -> None:
+        if self._refuse_if_busy(partner, address, msg.mission_type):
+            return
+        self._transfer = None
+        if msg.mission_type != MISSION:
+            self._ack(partner, address, mavlink.MAV_MISSION_UNSUPPORTED, msg.mission_type)
+            return
+        if msg.count > self._max_items:
+            self._ack(partner, address, mavlink.MAV_MISSION_NO_SPACE)
+            return
+        if msg.count == 0:
+            self._replace([])
+            self._ack(partner, address, mavlink.MAV_MISSION_ACCEPTED)
+            return
+        now = self._clock()
+        self._transfer = _Transfer("upload", partner, address, msg.count, now)
+        self._request(self._transfer, now)
+
+    def _on_item(self, msg, partner, address) -> None:
+        t = self._transfer
+        if t is None or t.kind != "upload" or t.partner != partner:
+            last = self._last_upload
+            # The final ACK was lost and the partner sends its last item again: re-ACK.
+            if last is not None and last[0] == partner and msg.seq == last[1] - 1:
+                self._ack(partner, address, mavlink.MAV_MISSION_ACCEPTED)
+            return
+        if msg.seq < len(t.items):
+            return  # a duplicate of an item already stored
+        if msg.seq != len(t.items) or msg.mission_type != MISSION:
+            self._transfer = None
+            self._ack(partner, address, mavlink.MAV_MISSION_INVALID_SEQUENCE)
+            return
+        try:
+            item = MissionItem.from_message(msg)
+            result = validate_item(item)
+        except ValueError:
+            result = mavlink.MAV_MISSION_INVALID_PARAM5_X
+        if result != mavlink.MAV_MISSION_ACCEPTED:
+            self._transfer = None
+            self._ack(partner, address, result)
+            return
+        now = self._clock()
+        t.items.append(item)
+        t.last_activity = now
+        if len(t.items) < t.count:
+            self._request(t, now)
+            return
+        self._transfer = None
+        self._last_upload = (partner, t.count, now)
+        self._replace(t.items)
+        self._ack(partner, address, mavlink.MAV_MISSION_ACCEPTED)
+
+    def _replace(self, items: list[MissionItem]) -> None:
+        self.mission = list(items)
+        self.current = 0
+        self._on_change("mission")
+
+    # -- download -----------------------------------------------------------------------
+
+    def _on_request_list(self, msg, partner, address) -> None:
+        if self._refuse_if_busy(partner, address, msg.mission_type):
+            return
+        self._transfer = None
+        count = len(self.mission) if msg.mission_type == MISSION else 0
+        if count:
+            self._transfer = _Transfer("download", partner, address, count, self._clock())
+        self._send(mavlink.MAVLink_mission_count_message(partner[0], partner[1], count,
+                                                         msg.mission_type), address)
+
+    def _on_request(self, msg, partner, address) -> None:
+        if msg.mission_type != MISSION or not 0 <= msg.seq < len(self.mission):
+            self._ack(partner, address, mavlink.MAV_MISSION_INVALID_SEQUENCE, msg.mission_type)
+            return
+        t = self._transfer
+        if t is not None and t.kind == "download" and t.partner == partner:
+            t.last_activity = self._clock()
+        item = self.mission[msg.seq]
+        self._send(item.to_message(msg.seq, partner[0], partner[1],
+                                   current=msg.seq == self.current), address)
+
+    def _on_ack(self, msg, partner, address) -> None:
+        t = self._transfer
+        if t is not None and t.partner == partner:
+            self._transfer = None  # a download's final ACK, or a cancellation
+
+    # -- clear and set-current ----------------------------------------------------------
+
+    def _on_clear_all(self, msg, partner, address) -> None:
+        if self._refuse_if_busy(partner, address, msg.mission_type):
+            return
+        self._transfer = None
+        if msg.mission_type in (MISSION, mavlink.MAV_MISSION_TYPE_ALL):
+            self._replace([])
+        self._ack(partner, address, mavlink.MAV_MISSION_ACCEPTED, msg.mission_type)
+
+    def _on_set_current(self, msg, partner, address) -> None:
+        if not self.set_current(msg.seq):
+            self._send(mavlink.MAVLink_statustext_message(
+                mavlink.MAV_SEVERITY_ERROR, f"mission item {msg.seq} does not exist".encode(),
+                0, 0), address)
+        self._on_change("current")
+
+    _HANDLERS = {
+        "MISSION_COUNT": _on_count,
+        "MISSION_ITEM_INT": _on_item,
+        "MISSION_ITEM": _on_item,
+        "MISSION_REQUEST_LIST": _on_request_list,
+        "MISSION_REQUEST_INT": _on_request,
+        "MISSION_REQUEST": _on_request,
+        "MISSION_ACK": _on_ack,
+        "MISSION_CLEAR_ALL": _on_clear_all,
+        "MISSION_SET_CURRENT": _on_set_current,
+    }

@@ -1,0 +1,764 @@
+"""A simulated multicopter autopilot that speaks MAVLink 2 on a UDP port of 127.0.0.1.
+
+One thread per drone: it listens on its own port (a ground station sends to it and
+is answered at the address it sent from), as component 1 of a unique system id.
+It sends HEARTBEAT at 1 Hz (quadrotor, armed bit, PX4 or ArduPilot custom mode),
+SYS_STATUS with a draining battery, EXTENDED_SYS_STATE, HOME_POSITION and
+MISSION_CURRENT at 1 Hz (MISSION_CURRENT also on change), GLOBAL_POSITION_INT at
+10 Hz, AUTOPILOT_VERSION on request; it answers every COMMAND_LONG / COMMAND_INT with
+COMMAND_ACK, serves missions (:mod:`sim._mission_server`) and flies them with a
+kinematic model: straight lines at the commanded ground speed, climbs and descents
+at fixed rates, ``speedup`` sim seconds per wall second.
+
+``on_position(sim_time_s, x_east_m, y_north_m, alt_m)`` is called on every kinematic
+tick with the local position (metres from home, altitude above home), so a sensor
+model can be attached; :attr:`SimulatedAutopilot.position_local` reads the same.
+
+Example
+-------
+>>> from protocols.mavlink import Home
+>>> with SimulatedAutopilot(system_id=3, home=Home(38.0, -122.0, 10.0)) as ap:
+...     ap.address[0]
+'127.0.0.1'
+"""
+
+from __future__ import annotations
+
+import enum
+import logging
+import math
+import select
+import socket
+import threading
+import time
+from collections.abc import Callable
+
+from protocols.mavlink import Home, MissionItem, local_to_geodetic
+from protocols.mavlink._dialect import decode_datagram, mavlink, new_codec
+from protocols.mavlink.geodesy import geodetic_to_local
+
+from ._mission_server import MissionServer
+
+log = logging.getLogger(__name__)
+
+PositionHook = Callable[[float, float, float, float], None]
+"""``on_position(sim_time_s, x_east_m, y_north_m, alt_m)``."""
+
+_PEER_TTL_S = 5.0
+_ALT_EPS_M = 0.05
+_FORCE_DISARM = 21196.0
+
+
+class Mode(enum.Enum):
+    """What the simulated vehicle is doing, independent of the firmware flavour."""
+
+    HOLD = "hold"
+    MISSION = "mission"
+    RETURN_TO_LAUNCH = "rtl"
+    LAND = "land"
+    TAKEOFF = "takeoff"
+
+
+# PX4 custom modes: main mode in bits 16-23, AUTO sub mode in bits 24-31.
+_PX4_AUTO = 4
+_PX4_MODES = {Mode.TAKEOFF: (_PX4_AUTO, 2), Mode.HOLD: (_PX4_AUTO, 3),
+              Mode.MISSION: (_PX4_AUTO, 4), Mode.RETURN_TO_LAUNCH: (_PX4_AUTO, 5),
+              Mode.LAND: (_PX4_AUTO, 6)}
+# ArduCopter mode numbers.
+_APM_MODES = {Mode.MISSION: 3, Mode.TAKEOFF: 4, Mode.HOLD: 5, Mode.RETURN_TO_LAUNCH: 6,
+              Mode.LAND: 9}
+_APM_ALIASES = {4: Mode.HOLD, 17: Mode.HOLD}  # GUIDED and BRAKE hover in place
+
+FLAVOURS = ("px4", "ardupilot")
+
+
+def encode_mode(flavour: str, mode: Mode) -> int:
+    """The HEARTBEAT ``custom_mode`` for ``mode`` in the given firmware flavour."""
+    if flavour == "px4":
+        main, sub = _PX4_MODES[mode]
+        return (sub << 24) | (main << 16)
+    return _APM_MODES[mode]
+
+
+def decode_set_mode(flavour: str, custom_main: float, custom_sub: float) -> Mode | None:
+    """The mode a MAV_CMD_DO_SET_MODE asks for (params 2 and 3), or None if unknown."""
+    if flavour == "px4":
+        wanted = (int(custom_main), int(custom_sub))
+        return next((m for m, code in _PX4_MODES.items() if code == wanted), None)
+    number = int(custom_main)
+    return next((m for m, n in _APM_MODES.items() if n == number), _APM_ALIASES.get(number))
+
+
+class SimulatedAutopilot:
+    """One simulated drone behind a MAVLink UDP port.
+
+    Parameters
+    ----------
+    system_id
+        MAVLink system id, unique per drone (1-254); the component id is 1.
+    port
+        UDP port on ``host`` to listen on; 0 picks a free one (see :attr:`address`).
+    home
+        Origin of the local frame; the vehicle's mission altitudes are relative to it.
+    start_xy
+        Where the drone stands at start, metres east and north of ``home``.
+    speedup
+        Sim seconds per wall second.
+    flavour
+        ``"px4"`` or ``"ardupilot"``: the custom-mode encoding and HEARTBEAT autopilot.
+    signing_key
+        32-byte MAVLink 2 signing key; when given, unsigned or wrongly signed messages
+        are ignored and everything sent is signed.
+    cruise_speed_m_s, climb_rate_m_s, descent_rate_m_s
+        Kinematics, m/s (the cruise speed until a DO_CHANGE_SPEED).
+    battery_drain_pct_per_s
+        Battery percentage used per sim second while armed.
+    max_items
+        Largest mission accepted.
+    transfer_timeout_s
+        Wall seconds without progress after which a mission transfer is abandoned.
+    on_position
+        Called on each kinematic tick with ``(sim_time_s, x_east_m, y_north_m, alt_m)``.
+    tick_hz, position_rate_hz
+        Wall rates of the kinematic tick and of GLOBAL_POSITION_INT.
+    """
+
+    def __init__(
+        self,
+        system_id: int,
+        port: int = 0,
+        *,
+        host: str = "127.0.0.1",
+        home: Home = Home(0.0, 0.0, 0.0),
+        start_xy: tuple[float, float] = (0.0, 0.0),
+        speedup: float = 1.0,
+        flavour: str = "px4",
+        signing_key: bytes | None = None,
+        cruise_speed_m_s: float = 5.0,
+        climb_rate_m_s: float = 3.0,
+        descent_rate_m_s: float = 1.5,
+        battery_drain_pct_per_s: float = 0.05,
+        max_items: int = 1000,
+        transfer_timeout_s: float = 5.0,
+        on_position: PositionHook | None = None,
+        tick_hz: float = 20.0,
+        position_rate_hz: float = 10.0,
+    ) -> None:
+        if not 1 <= system_id <= 254:
+            raise ValueError(f"system id must be in 1..254, got {system_id}")
+        if flavour not in FLAVOURS:
+            raise ValueError(f"flavour must be one of {FLAVOURS}, got {flavour!r}")
+        if not speedup > 0:
+            raise ValueError(f"speedup must be positive, got {speedup}")
+        self.system_id = system_id
+        self.component_id = mavlink.MAV_COMP_ID_AUTOPILOT1
+        self.home = home
+        self.flavour = flavour
+        self.speedup = float(speedup)
+        self._host, self._port = host, port
+        self._codec = new_codec(system_id, self.component_id, signing_key=signing_key)
+        self._on_position = on_position
+        self._tick_s = 1.0 / tick_hz
+        self._cruise_speed = cruise_speed_m_s
+        self._climb_rate = climb_rate_m_s
+        self._descent_rate = descent_rate_m_s
+        self._drain = battery_drain_pct_per_s
+        self._lock = threading.RLock()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._sock: socket.socket | None = None
+        self._peers: dict[tuple, float] = {}
+        self._intervals = {
+            "HEARTBEAT": 1.0, "SYS_STATUS": 1.0, "EXTENDED_SYS_STATE": 1.0,
+            "HOME_POSITION": 1.0, "MISSION_CURRENT": 1.0,
+            "GLOBAL_POSITION_INT": 1.0 / position_rate_hz,
+        }
+        self._due: dict[str, float] = {name: 0.0 for name in self._intervals}
+        self._server = MissionServer(self._send_to, max_items=max_items,
+                                     transfer_timeout_s=transfer_timeout_s,
+                                     on_change=self._on_mission_change)
+        self._server.system_id, self._server.component_id = system_id, self.component_id
+        # Vehicle state, guarded by _lock.
+        self._x, self._y = float(start_xy[0]), float(start_xy[1])
+        self._alt = 0.0
+        self._vel = (0.0, 0.0, 0.0)
+        self._heading_deg = 0.0
+        self._launch = (self._x, self._y)
+        self._armed = False
+        self._landed = True
+        self._mode = Mode.HOLD
+        self._speed = cruise_speed_m_s
+        self._takeoff_alt = 10.0
+        self._sim_time = 0.0
+        self._battery = 100.0
+        self._hold_left = 0.0
+        self._mission_started = False
+        self._mission_complete = False
+        self._reached_sent = -1
+
+    # -- life cycle ---------------------------------------------------------------------
+
+    def start(self) -> SimulatedAutopilot:
+        """Bind the port and start the vehicle thread; returns ``self``."""
+        if self._thread is not None:
+            raise RuntimeError("autopilot already started")
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        sock.bind((self._host, self._port))
+        sock.setblocking(False)
+        self._sock = sock
+        self._thread = threading.Thread(target=self._run, name=f"autopilot-{self.system_id}",
+                                        daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        """Stop the thread and close the port. Idempotent."""
+        self._stop.set()
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join(timeout=5.0)
+        if self._sock is not None:
+            self._sock.close()
+
+    def __enter__(self) -> SimulatedAutopilot:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def serve_forever(self) -> None:
+        """Run until :meth:`stop` is called from elsewhere (or KeyboardInterrupt)."""
+        if self._thread is None:
+            self.start()
+        try:
+            while not self._stop.wait(0.2):
+                pass
+        finally:
+            self.stop()
+
+    # -- read-only state ----------------------------------------------------------------
+
+    @property
+    def address(self) -> tuple[str, int]:
+        """(host, port) the vehicle listens on."""
+        if self._sock is None:
+            raise RuntimeError("autopilot not started")
+        return self._sock.getsockname()[:2]
+
+    @property
+    def port(self) -> int:
+        """UDP port the vehicle listens on."""
+        return self.address[1]
+
+    @property
+    def position_local(self) -> tuple[float, float, float]:
+        """(x east m, y north m, altitude above home m)."""
+        with self._lock:
+            return (self._x, self._y, self._alt)
+
+    @property
+    def sim_time_s(self) -> float:
+        """Sim seconds since start."""
+        with self._lock:
+            return self._sim_time
+
+    @property
+    def armed(self) -> bool:
+        with self._lock:
+            return self._armed
+
+    @property
+    def landed(self) -> bool:
+        with self._lock:
+            return self._landed
+
+    @property
+    def mode(self) -> Mode:
+        with self._lock:
+            return self._mode
+
+    @property
+    def mission(self) -> list[MissionItem]:
+        """The stored mission (a copy)."""
+        with self._lock:
+            return list(self._server.mission)
+
+    @property
+    def current_item(self) -> int:
+        with self._lock:
+            return self._server.current
+
+    @property
+    def mission_complete(self) -> bool:
+        with self._lock:
+            return self._mission_complete
+
+    @property
+    def battery_pct(self) -> float:
+        with self._lock:
+            return self._battery
+
+    @property
+    def speed_m_s(self) -> float:
+        """Commanded ground speed, m/s."""
+        with self._lock:
+            return self._speed
+
+    # -- loop ---------------------------------------------------------------------------
+
+    def _run(self) -> None:
+        assert self._sock is not None
+        next_tick = time.monotonic()
+        last_tick = next_tick
+        while not self._stop.is_set():
+            wait = max(0.0, next_tick - time.monotonic())
+            try:
+                readable, _, _ = select.select([self._sock], [], [], wait)
+            except (OSError, ValueError):
+                return
+            if readable:
+                self._drain_socket()
+            now = time.monotonic()
+            if now >= next_tick:
+                with self._lock:
+                    self._step(now - last_tick)
+                    self._server.tick()
+                    self._stream(now)
+                    position = (self._sim_time, self._x, self._y, self._alt)
+                last_tick = now
+                next_tick = max(next_tick + self._tick_s, now)
+                if self._on_position is not None:
+                    try:
+                        self._on_position(*position)
+                    except Exception:  # a faulty hook must not kill the vehicle
+                        log.exception("on_position hook failed")
+
+    def _drain_socket(self) -> None:
+        assert self._sock is not None
+        while True:
+            try:
+                data, address = self._sock.recvfrom(65536)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:
+                return
+            messages = decode_datagram(self._codec, data)
+            if not messages:
+                continue
+            with self._lock:
+                if address not in self._peers:  # a new partner need not wait for the beat
+                    self._send_to(self._heartbeat(), address)
+                self._peers[address] = time.monotonic()
+                for msg in messages:
+                    self._handle(msg, address)
+
+    def _send_to(self, msg: mavlink.MAVLink_message, address: tuple) -> None:
+        assert self._sock is not None
+        try:
+            self._sock.sendto(msg.pack(self._codec), address)
+        except OSError:
+            pass
+
+    def _broadcast(self, msg: mavlink.MAVLink_message) -> None:
+        now = time.monotonic()
+        for address, seen in list(self._peers.items()):
+            if now - seen > _PEER_TTL_S:
+                del self._peers[address]
+            else:
+                self._send_to(msg, address)
+
+    # -- incoming -----------------------------------------------------------------------
+
+    def _handle(self, msg: mavlink.MAVLink_message, address: tuple) -> None:
+        if self._server.handle(msg, address):
+            return
+        kind = msg.get_type()
+        if kind in ("COMMAND_LONG", "COMMAND_INT"):
+            if msg.target_system == self.system_id and msg.target_component in (
+                    self.component_id, 0):
+                self._on_command(msg, address)
+        elif kind == "TIMESYNC" and msg.tc1 == 0:
+            self._send_to(mavlink.MAVLink_timesync_message(
+                time.monotonic_ns(), msg.ts1, msg.get_srcSystem(), msg.get_srcComponent()),
+                address)
+
+    def _on_command(self, msg: mavlink.MAVLink_message, address: tuple) -> None:
+        if msg.get_type() == "COMMAND_INT":
+            params = (msg.param1, msg.param2, msg.param3, msg.param4, msg.x, msg.y, msg.z)
+        else:
+            params = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6,
+                      msg.param7)
+        handler = self._COMMANDS.get(msg.command)
+        result = (mavlink.MAV_RESULT_UNSUPPORTED if handler is None
+                  else handler(self, params, address))
+        self._send_to(mavlink.MAVLink_command_ack_message(
+            msg.command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()), address)
+
+    def _cmd_arm(self, p, address) -> int:
+        if p[0] >= 0.5:
+            if not self._armed:
+                if not self._landed:
+                    return mavlink.MAV_RESULT_DENIED
+                self._armed = True
+                self._launch = (self._x, self._y)
+                self._hold_left = 0.0
+            return mavlink.MAV_RESULT_ACCEPTED
+        if not self._landed and p[1] != _FORCE_DISARM:
+            return mavlink.MAV_RESULT_DENIED
+        self._armed = False
+        return mavlink.MAV_RESULT_ACCEPTED
+
+    def _cmd_set_mode(self, p, address) -> int:
+        if not int(p[0]) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            return mavlink.MAV_RESULT_UNSUPPORTED
+        mode = decode_set_mode(self.flavour, p[1], p[2])
+        if mode is None:
+            return mavlink.MAV_RESULT_UNSUPPORTED
+        return self._enter_mode(mode)
+
+    def _enter_mode(self, mode: Mode) -> int:
+        if mode is Mode.MISSION:
+            if not self._server.mission:
+                return mavlink.MAV_RESULT_DENIED
+            if self._mission_complete:  # a finished mission starts over
+                self._server.current = 0
+                self._mission_complete = False
+                self._restart_item()
+            self._mission_started = True
+        elif mode in (Mode.RETURN_TO_LAUNCH, Mode.LAND) and self._landed:
+            return mavlink.MAV_RESULT_DENIED
+        elif mode is Mode.TAKEOFF and (self._landed and not self._armed):
+            return mavlink.MAV_RESULT_DENIED
+        if mode is not self._mode:
+            self._mode = mode
+            self._send_mission_current()
+        return mavlink.MAV_RESULT_ACCEPTED
+
+    def _cmd_mission_start(self, p, address) -> int:
+        if not self._server.set_current(int(p[0])):
+            return mavlink.MAV_RESULT_DENIED
+        self._mission_complete = False
+        self._restart_item()
+        return self._enter_mode(Mode.MISSION)
+
+    def _cmd_rtl(self, p, address) -> int:
+        return self._enter_mode(Mode.RETURN_TO_LAUNCH)
+
+    def _cmd_land(self, p, address) -> int:
+        return self._enter_mode(Mode.LAND)
+
+    def _cmd_takeoff(self, p, address) -> int:
+        if not self._armed:
+            return mavlink.MAV_RESULT_DENIED
+        if math.isfinite(p[6]) and p[6] > 0:
+            self._takeoff_alt = float(p[6])
+        return self._enter_mode(Mode.TAKEOFF)
+
+    def _cmd_change_speed(self, p, address) -> int:
+        if not p[1] > 0:
+            return mavlink.MAV_RESULT_DENIED
+        self._speed = float(p[1])
+        return mavlink.MAV_RESULT_ACCEPTED
+
+    def _cmd_set_mission_current(self, p, address) -> int:
+        if not self._server.set_current(int(p[0])):
+            return mavlink.MAV_RESULT_DENIED
+        self._on_mission_change("current")
+        return mavlink.MAV_RESULT_ACCEPTED
+
+    def _cmd_request_message(self, p, address) -> int:
+        builders = {
+            mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION: self._autopilot_version,
+            mavlink.MAVLINK_MSG_ID_HOME_POSITION: self._home_position,
+            mavlink.MAVLINK_MSG_ID_HEARTBEAT: self._heartbeat,
+            mavlink.MAVLINK_MSG_ID_SYS_STATUS: self._sys_status,
+            mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: self._extended_sys_state,
+            mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: self._global_position_int,
+            mavlink.MAVLINK_MSG_ID_MISSION_CURRENT: self._mission_current,
+        }
+        build = builders.get(int(p[0]))
+        if build is None:
+            return mavlink.MAV_RESULT_UNSUPPORTED
+        self._send_to(build(), address)
+        return mavlink.MAV_RESULT_ACCEPTED
+
+    def _cmd_request_capabilities(self, p, address) -> int:
+        self._send_to(self._autopilot_version(), address)
+        return mavlink.MAV_RESULT_ACCEPTED
+
+    def _cmd_get_home(self, p, address) -> int:
+        self._send_to(self._home_position(), address)
+        return mavlink.MAV_RESULT_ACCEPTED
+
+    def _cmd_set_message_interval(self, p, address) -> int:
+        msg_class = mavlink.mavlink_map.get(int(p[0]))
+        name = msg_class.msgname if msg_class is not None else None
+        if name not in self._intervals or name == "HEARTBEAT":
+            return mavlink.MAV_RESULT_UNSUPPORTED
+        interval_us = p[1]
+        if interval_us < 0:
+            self._intervals[name] = math.inf
+        elif interval_us > 0:
+            self._intervals[name] = interval_us / 1e6
+        return mavlink.MAV_RESULT_ACCEPTED
+
+    _COMMANDS = {
+        mavlink.MAV_CMD_COMPONENT_ARM_DISARM: _cmd_arm,
+        mavlink.MAV_CMD_DO_SET_MODE: _cmd_set_mode,
+        mavlink.MAV_CMD_MISSION_START: _cmd_mission_start,
+        mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH: _cmd_rtl,
+        mavlink.MAV_CMD_NAV_LAND: _cmd_land,
+        mavlink.MAV_CMD_NAV_TAKEOFF: _cmd_takeoff,
+        mavlink.MAV_CMD_DO_CHANGE_SPEED: _cmd_change_speed,
+        mavlink.MAV_CMD_DO_SET_MISSION_CURRENT: _cmd_set_mission_current,
+        mavlink.MAV_CMD_REQUEST_MESSAGE: _cmd_request_message,
+        mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: _cmd_request_capabilities,
+        mavlink.MAV_CMD_GET_HOME_POSITION: _cmd_get_home,
+        mavlink.MAV_CMD_SET_MESSAGE_INTERVAL: _cmd_set_message_interval,
+    }
+
+    def _on_mission_change(self, kind: str) -> None:
+        if kind == "mission":
+            self._mission_complete = False
+            self._mission_started = self._mode is Mode.MISSION
+            if not self._server.mission and self._mode is Mode.MISSION:
+                self._mode = Mode.HOLD
+        else:
+            self._mission_complete = False
+        self._restart_item()
+        self._send_mission_current()
+
+    def _restart_item(self) -> None:
+        self._hold_left = 0.0
+        self._reached_sent = self._server.current - 1
+
+    # -- flight -------------------------------------------------------------------------
+
+    def _step(self, wall_dt: float) -> None:
+        dt = wall_dt * self.speedup
+        before = (self._x, self._y, self._alt)
+        self._sim_time += dt
+        if self._armed:
+            self._battery = max(0.0, self._battery - self._drain * dt)
+        budget = dt
+        for _ in range(256):  # several short items may finish within one tick
+            if budget <= 1e-9 or not self._armed:
+                break
+            if self._mode is Mode.MISSION:
+                budget = self._mission_step(budget)
+            elif self._mode is Mode.RETURN_TO_LAUNCH:
+                budget = self._return_step(budget)
+            elif self._mode is Mode.LAND:
+                budget = self._land_step(budget)
+            elif self._mode is Mode.TAKEOFF:
+                budget = self._climb_to(self._takeoff_alt, budget)
+                if budget > 0:
+                    self._mode = Mode.HOLD
+            else:
+                budget = 0.0
+        if dt > 0:
+            self._vel = tuple((a - b) / dt for a, b in zip((self._x, self._y, self._alt), before))
+            if math.hypot(self._vel[0], self._vel[1]) > 0.1:
+                self._heading_deg = math.degrees(math.atan2(self._vel[0], self._vel[1])) % 360.0
+
+    def _move_to(self, x: float, y: float, alt: float, budget: float,
+                 stop_short_m: float = 0.0) -> float:
+        """Fly straight towards (x, y, alt) for at most ``budget`` sim s; the time left on
+        arrival (within ``stop_short_m`` horizontally), else 0."""
+        dx, dy, dz = x - self._x, y - self._y, alt - self._alt
+        horizontal = math.hypot(dx, dy)
+        travel = max(0.0, horizontal - stop_short_m)
+        rate = self._climb_rate if dz > 0 else self._descent_rate
+        needed = max(travel / self._speed, abs(dz) / rate)
+        if needed > 0.0:
+            self._landed = False
+        if needed <= budget:
+            scale = travel / horizontal if horizontal > 0 else 0.0
+            self._x += dx * scale
+            self._y += dy * scale
+            self._alt = alt
+            return budget - needed
+        f = budget / needed
+        scale = f * travel / horizontal if horizontal > 0 else 0.0
+        self._x += dx * scale
+        self._y += dy * scale
+        self._alt += dz * f
+        return 0.0
+
+    def _climb_to(self, alt: float, budget: float) -> float:
+        return self._move_to(self._x, self._y, alt, budget)
+
+    def _descend_and_land(self, budget: float) -> float:
+        left = self._move_to(self._x, self._y, 0.0, budget)
+        if left > 0 or self._alt <= _ALT_EPS_M:
+            self._alt = 0.0
+            self._landed = True
+            self._armed = False
+            self._mode = Mode.HOLD
+        return left
+
+    def _return_step(self, budget: float) -> float:
+        x, y = self._launch
+        if math.hypot(x - self._x, y - self._y) > 1e-6:
+            budget = self._move_to(x, y, self._alt, budget)
+            if budget <= 0:
+                return 0.0
+        return self._descend_and_land(budget)
+
+    def _land_step(self, budget: float) -> float:
+        return self._descend_and_land(budget)
+
+    def _item_local(self, item: MissionItem) -> tuple[float, float]:
+        east, north, _ = geodetic_to_local(item.latitude_deg, item.longitude_deg, self.home)
+        return float(east), float(north)
+
+    def _mission_step(self, budget: float) -> float:
+        mission = self._server.mission
+        seq = self._server.current
+        if self._mission_complete or not 0 <= seq < len(mission):
+            return 0.0
+        item = mission[seq]
+        cmd = item.command
+        if cmd == mavlink.MAV_CMD_NAV_TAKEOFF:
+            left = self._climb_to(max(item.altitude_m, self._alt), budget)
+            return self._item_done(seq, left) if left > 0 else 0.0
+        if cmd == mavlink.MAV_CMD_DO_CHANGE_SPEED:
+            self._speed = item.param2
+            return self._item_done(seq, budget)
+        if cmd == mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+            left = self._return_step(budget)
+            return self._item_done(seq, left) if self._landed else 0.0
+        x, y = self._item_local(item)
+        if cmd == mavlink.MAV_CMD_NAV_LAND:
+            if math.hypot(x - self._x, y - self._y) > 1e-6:
+                budget = self._move_to(x, y, self._alt, budget)
+                if budget <= 0:
+                    return 0.0
+            left = self._descend_and_land(budget)
+            return self._item_done(seq, left) if self._landed else 0.0
+        radius = item.param2 if cmd == mavlink.MAV_CMD_NAV_WAYPOINT else 0.0
+        if self._reached_sent < seq:
+            budget = self._move_to(x, y, item.altitude_m, budget, stop_short_m=radius)
+            if budget <= 0:
+                return 0.0
+            self._hold_left = item.param1 if cmd != mavlink.MAV_CMD_NAV_LOITER_UNLIM else 0.0
+            self._reached(seq)
+        if cmd == mavlink.MAV_CMD_NAV_LOITER_UNLIM:
+            return 0.0
+        if self._hold_left > 0:
+            used = min(self._hold_left, budget)
+            self._hold_left -= used
+            budget -= used
+            if self._hold_left > 0:
+                return 0.0
+        return self._advance(seq, budget)
+
+    def _reached(self, seq: int) -> None:
+        self._reached_sent = seq
+        self._broadcast(mavlink.MAVLink_mission_item_reached_message(seq))
+
+    def _item_done(self, seq: int, left: float) -> float:
+        self._reached(seq)
+        return self._advance(seq, left)
+
+    def _advance(self, seq: int, left: float) -> float:
+        if seq + 1 < len(self._server.mission):
+            self._server.current = seq + 1
+            self._hold_left = 0.0
+            self._send_mission_current()
+            return left
+        self._mission_complete = True
+        if self._mode is Mode.MISSION and not self._landed:
+            self._mode = Mode.HOLD
+        self._send_mission_current()
+        return 0.0
+
+    # -- outgoing -----------------------------------------------------------------------
+
+    def _stream(self, now: float) -> None:
+        builders = {
+            "HEARTBEAT": self._heartbeat, "SYS_STATUS": self._sys_status,
+            "EXTENDED_SYS_STATE": self._extended_sys_state, "HOME_POSITION": self._home_position,
+            "MISSION_CURRENT": self._mission_current,
+            "GLOBAL_POSITION_INT": self._global_position_int,
+        }
+        for name, build in builders.items():
+            if now >= self._due[name]:
+                self._broadcast(build())
+                self._due[name] = now + self._intervals[name]
+
+    def _send_mission_current(self) -> None:
+        self._broadcast(self._mission_current())
+        self._due["MISSION_CURRENT"] = time.monotonic() + self._intervals["MISSION_CURRENT"]
+
+    def _heartbeat(self) -> mavlink.MAVLink_heartbeat_message:
+        base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        if self._armed:
+            base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+        if self._mode is not Mode.HOLD:
+            base |= (mavlink.MAV_MODE_FLAG_AUTO_ENABLED | mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
+                     | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED)
+        autopilot = (mavlink.MAV_AUTOPILOT_PX4 if self.flavour == "px4"
+                     else mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA)
+        status = mavlink.MAV_STATE_ACTIVE if self._armed else mavlink.MAV_STATE_STANDBY
+        return mavlink.MAVLink_heartbeat_message(
+            mavlink.MAV_TYPE_QUADROTOR, autopilot, base, encode_mode(self.flavour, self._mode),
+            status, 3)
+
+    def _autopilot_version(self) -> mavlink.MAVLink_autopilot_version_message:
+        caps = (mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT | mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+                | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT)
+        version = (1 << 24) | (15 << 16) | (0 << 8) | 255
+        return mavlink.MAVLink_autopilot_version_message(
+            caps, version, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, self.system_id, [0] * 18)
+
+    def _home_position(self) -> mavlink.MAVLink_home_position_message:
+        lat, lon, _ = local_to_geodetic(self._launch[0], self._launch[1], self.home)
+        return mavlink.MAVLink_home_position_message(
+            round(float(lat) * 1e7), round(float(lon) * 1e7), round(self.home.altitude_m * 1000),
+            self._launch[1], self._launch[0], 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0,
+            int(self._sim_time * 1e6))
+
+    def _global_position_int(self) -> mavlink.MAVLink_global_position_int_message:
+        lat, lon, _ = local_to_geodetic(self._x, self._y, self.home)
+        ve, vn, vu = self._vel
+        return mavlink.MAVLink_global_position_int_message(
+            int(self._sim_time * 1000) & 0xFFFFFFFF, round(float(lat) * 1e7),
+            round(float(lon) * 1e7), round((self.home.altitude_m + self._alt) * 1000),
+            round(self._alt * 1000), _cm(vn), _cm(ve), _cm(-vu),
+            round(self._heading_deg * 100) % 36000)
+
+    def _extended_sys_state(self) -> mavlink.MAVLink_extended_sys_state_message:
+        if self._landed:
+            state = mavlink.MAV_LANDED_STATE_ON_GROUND
+        elif self._mode is Mode.TAKEOFF or (self._alt < 1.0 and self._vel[2] > 0):
+            state = mavlink.MAV_LANDED_STATE_TAKEOFF
+        elif self._mode in (Mode.LAND, Mode.RETURN_TO_LAUNCH) and self._vel[2] < 0:
+            state = mavlink.MAV_LANDED_STATE_LANDING
+        else:
+            state = mavlink.MAV_LANDED_STATE_IN_AIR
+        return mavlink.MAVLink_extended_sys_state_message(mavlink.MAV_VTOL_STATE_UNDEFINED, state)
+
+    def _sys_status(self) -> mavlink.MAVLink_sys_status_message:
+        voltage_mv = round(12600 - (100.0 - self._battery) * 21)  # 3S pack: 12.6 V to 10.5 V
+        current_ca = 1500 if self._armed else 50
+        return mavlink.MAVLink_sys_status_message(
+            0, 0, 0, 200, voltage_mv, current_ca, round(self._battery), 0, 0, 0, 0, 0, 0, 0, 0, 0)
+
+    def _mission_current(self) -> mavlink.MAVLink_mission_current_message:
+        mission = self._server.mission
+        if not mission:
+            state = mavlink.MISSION_STATE_NO_MISSION
+        elif self._mission_complete:
+            state = mavlink.MISSION_STATE_COMPLETE
+        elif self._mode is Mode.MISSION:
+            state = mavlink.MISSION_STATE_ACTIVE
+        elif self._mission_started:
+            state = mavlink.MISSION_STATE_PAUSED
+        else:
+            state = mavlink.MISSION_STATE_NOT_STARTED
+        return mavlink.MAVLink_mission_current_message(
+            self._server.current, len(mission), state, int(self._mode is Mode.MISSION))
+
+
+def _cm(v_m_s: float) -> int:
+    return max(-32768, min(32767, round(v_m_s * 100)))
