@@ -2,7 +2,8 @@
 
 The solver follows the stable-fluids recipe of Jet (Kim 2017) that the paper used for its
 smoke data: semi-Lagrangian advection with bilinear interpolation, Boussinesq buoyancy
-``f = (-alpha * rho + beta * (T - T_amb)) * b_hat`` and an exact pressure projection.
+``f = (-alpha * rho + beta * (T - T_amb)) * b_hat`` with ``T_amb`` the mean temperature
+over the grid (as in Jet), and an exact pressure projection.
 
 Layout (all SI: metres, seconds, kelvin). The exploration space ``[0, Lx] x [0, Ly]`` is
 split into ``nx x ny`` cells of size ``hx = Lx / nx``, ``hy = Ly / ny``. Every grid is
@@ -27,8 +28,8 @@ read the nearest boundary value, except that smoke and temperature carried in fr
 
 Wind. ``wind`` is a uniform, constant background flow. The solver computes the plume's own
 velocity ``(u, v)`` inside the box; everything, that velocity included, is carried by
-``(u, v) + wind``. So walls confine the plume's circulation while the wind blows smoke
-through them, as if the box were a window moving over the ground with the air mass.
+``(u, v) + wind``. So the walls confine the plume's own circulation while the wind blows
+smoke and heat through them and out of the space downwind.
 """
 
 from __future__ import annotations
@@ -43,7 +44,7 @@ import scipy.fft
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from numpy.typing import DTypeLike
-from tqdm.auto import tqdm
+from tqdm import tqdm
 
 from sim.forecast import SmokeForecast
 
@@ -70,10 +71,10 @@ def _pair(name: str, value: Sequence[float]) -> tuple[float, float]:
     return a, b
 
 
-def _rate(name: str, value: float) -> float:
+def _nonnegative(name: str, value: float) -> float:
     value = float(value)
     if not (math.isfinite(value) and value >= 0.0):
-        raise ValueError(f"{name} must be a finite rate >= 0, got {value!r}")
+        raise ValueError(f"{name} must be finite and >= 0, got {value!r}")
     return value
 
 
@@ -97,9 +98,9 @@ class FireSource:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "position", _pair("position", self.position))
-        object.__setattr__(self, "radius", _rate("radius", self.radius))
-        object.__setattr__(self, "smoke_rate", _rate("smoke_rate", self.smoke_rate))
-        object.__setattr__(self, "heat_rate", _rate("heat_rate", self.heat_rate))
+        object.__setattr__(self, "radius", _nonnegative("radius", self.radius))
+        object.__setattr__(self, "smoke_rate", _nonnegative("smoke_rate", self.smoke_rate))
+        object.__setattr__(self, "heat_rate", _nonnegative("heat_rate", self.heat_rate))
 
 
 @dataclass(frozen=True)
@@ -188,12 +189,12 @@ class SmokeConfig:
             "dt": dt,
             "alpha": float(self.alpha),
             "beta": float(self.beta),
-            "smoke_decay": _rate("smoke_decay", self.smoke_decay),
-            "temperature_decay": _rate("temperature_decay", self.temperature_decay),
-            "viscosity": _rate("viscosity", self.viscosity),
+            "smoke_decay": _nonnegative("smoke_decay", self.smoke_decay),
+            "temperature_decay": _nonnegative("temperature_decay", self.temperature_decay),
+            "viscosity": _nonnegative("viscosity", self.viscosity),
             "wind": wind,
             "buoyancy_direction": (bx / norm, by / norm),
-            "perturbation": _rate("perturbation", self.perturbation),
+            "perturbation": _nonnegative("perturbation", self.perturbation),
             "dtype": dtype,
         }
         for name, value in values.items():
@@ -292,7 +293,7 @@ def _source_cells(
 
     Each source covers the cells in proportion to their area inside its disc (radius at
     least half a cell), estimated with 8 x 8 subsamples per cell and rescaled so that the
-    source emits exactly ``rate * pi * r^2`` per second in total.
+    whole disc emits exactly ``rate * pi * r^2`` per second.
     """
     nx, ny = config.grid
     hx, hy = config.cell_size
@@ -307,17 +308,21 @@ def _source_cells(
                 f"sources[{k}] at {src.position} m is outside the space [0, {lx}] x [0, {ly}] m"
             )
         r = max(src.radius, 0.5 * min(hx, hy))
-        i0, i1 = max(int((x - r) / hx), 0), min(int((x + r) / hx) + 1, nx)
-        j0, j1 = max(int((y - r) / hy), 0), min(int((y + r) / hy) + 1, ny)
-        xs = (np.arange(i0, i1)[:, None] + offsets).ravel() * hx
-        ys = (np.arange(j0, j1)[:, None] + offsets).ravel() * hy
+        cols = np.arange(int((x - r) / hx) - 1, int((x + r) / hx) + 2)
+        rows = np.arange(int((y - r) / hy) - 1, int((y + r) / hy) + 2)
+        xs = (cols[:, None] + offsets).ravel() * hx
+        ys = (rows[:, None] + offsets).ravel() * hy
         inside = ((xs[None, :] - x) ** 2 + (ys[:, None] - y) ** 2 <= r * r).astype(float)
-        cover = inside.reshape(j1 - j0, _SOURCE_SUBSAMPLES, i1 - i0, _SOURCE_SUBSAMPLES)
+        cover = inside.reshape(rows.size, _SOURCE_SUBSAMPLES, cols.size, _SOURCE_SUBSAMPLES)
         cover = cover.mean(axis=(1, 3))
         cover *= math.pi * r * r / (cover.sum() * hx * hy)
-        cells = (np.arange(j0, j1)[:, None] * nx + np.arange(i0, i1)).ravel()
-        smoke[cells] += config.dt * src.smoke_rate * cover.ravel()
-        heat[cells] += config.dt * src.heat_rate * cover.ravel()
+        # The part of a disc that overhangs the space's edge is lost, not moved inside.
+        keep_rows = (rows >= 0) & (rows < ny)
+        keep_cols = (cols >= 0) & (cols < nx)
+        cover = cover[keep_rows][:, keep_cols].ravel()
+        cells = (rows[keep_rows, None] * nx + cols[keep_cols]).ravel()
+        smoke[cells] += config.dt * src.smoke_rate * cover
+        heat[cells] += config.dt * src.heat_rate * cover
     cells = np.flatnonzero((smoke > 0) | (heat > 0))
     return cells, smoke[cells].astype(config.dtype), heat[cells].astype(config.dtype)
 
@@ -329,21 +334,24 @@ def _below(n: int, dtype: np.dtype) -> np.floating:
 
 def _locate(
     gx: np.ndarray, gy: np.ndarray, hi_x: float, hi_y: float, stride: int,
-    idx: np.ndarray, ix: np.ndarray,
+    idx: np.ndarray, floor_x: np.ndarray, floor_y: np.ndarray,
 ) -> None:
     """Bilinear stencil of points (gx, gy) in a grid's index units, in place.
 
     Clamps the points into the grid, leaves the fractional parts in ``gx``, ``gy`` and the
-    flat index of each point's lower-left neighbour in ``idx``; ``ix`` is scratch.
+    flat index of each point's lower-left neighbour in ``idx``; ``floor_x`` and ``floor_y``
+    are scratch of the points' float type (the index is formed in floats, where it is
+    exact, and converted once).
     """
     np.clip(gx, 0, hi_x, out=gx)
     np.clip(gy, 0, hi_y, out=gy)
-    np.copyto(ix, gx, casting="unsafe")
-    np.subtract(gx, ix, out=gx, casting="unsafe")
-    np.copyto(idx, gy, casting="unsafe")
-    np.subtract(gy, idx, out=gy, casting="unsafe")
-    idx *= stride
-    idx += ix
+    np.floor(gx, out=floor_x)
+    gx -= floor_x
+    np.floor(gy, out=floor_y)
+    gy -= floor_y
+    floor_y *= stride
+    floor_y += floor_x
+    np.copyto(idx, floor_y, casting="unsafe")
 
 
 def _lerp(
@@ -433,35 +441,36 @@ class SmokeSimulator:
 
     def _build_backtrace(self, nx: int, ny: int, hx: float, hy: float, dt: float,
                          dtype: np.dtype) -> None:
-        """Precompute the departure points of all three grids in one array of N points.
+        """Precompute the arrival points of all three grids as one array of N points.
 
-        Points, in cell units (x / hx, y / hy): cell centres, then u-faces, then v-faces.
+        Points are in cell units (x / hx, y / hy): cell centres, then u-faces, then
+        v-faces. Each grid's index ``[j, i]`` sits at ``(i, j) + origin``.
         """
-        def points(shape: tuple[int, int], ox: float, oy: float) -> tuple[np.ndarray, ...]:
+        origins = {"centre": (0.5, 0.5), "u": (0.0, 0.5), "v": (0.5, 0.0)}
+        shapes = {"centre": (ny, nx), "u": (ny, nx + 1), "v": (ny + 1, nx)}
+        px, py, ox, oy = [], [], [], []
+        for grid, shape in shapes.items():
             gy, gx = np.indices(shape, dtype=float)
-            return (gx + ox).ravel(), (gy + oy).ravel()
-
-        segs = [points((ny, nx), 0.5, 0.5), points((ny, nx + 1), 0.0, 0.5),
-                points((ny + 1, nx), 0.5, 0.0)]
-        px = np.concatenate([s[0] for s in segs])
-        py = np.concatenate([s[1] for s in segs])
+            px.append((gx + origins[grid][0]).ravel())
+            py.append((gy + origins[grid][1]).ravel())
+            ox.append(np.full(gx.size, origins[grid][0]))
+            oy.append(np.full(gx.size, origins[grid][1]))
         nc, nu = ny * nx, ny * (nx + 1)
-        self._seg = (slice(0, nc), slice(nc, nc + nu), slice(nc + nu, px.size))
-        wx, wy = self.config.wind
-        wx, wy = wx / hx, wy / hy
+        self._seg = (slice(0, nc), slice(nc, nc + nu), slice(nc + nu, None))
+        px, py, ox, oy = (np.concatenate(a) for a in (px, py, ox, oy))
 
-        # Grid origins in cell units: centres (0.5, 0.5), u (0, 0.5), v (0.5, 0).
         def cast(a: np.ndarray) -> np.ndarray:
             return np.ascontiguousarray(a, dtype=dtype)
 
-        self._mid_ux = cast(px - 0.5 * dt * wx)
-        self._mid_uy = cast(py - 0.5 * dt * wy - 0.5)
-        self._mid_vx = cast(px - 0.5 * dt * wx - 0.5)
-        self._mid_vy = cast(py - 0.5 * dt * wy)
-        back_ox = np.concatenate([np.full(nc, 0.5), np.zeros(nu), np.full(px.size - nc - nu, 0.5)])
-        back_oy = np.concatenate([np.full(nc, 0.5), np.full(nu, 0.5), np.zeros(px.size - nc - nu)])
-        self._back_x = cast(px - dt * wx - back_ox)
-        self._back_y = cast(py - dt * wy - back_oy)
+        # The wind's displacement is the same everywhere, so it is folded in here; the
+        # midpoint samples u on the u-grid and v on the v-grid, each in its index units.
+        wx, wy = self.config.wind[0] * dt / hx, self.config.wind[1] * dt / hy
+        self._mid_ux = cast(px - 0.5 * wx - origins["u"][0])
+        self._mid_uy = cast(py - 0.5 * wy - origins["u"][1])
+        self._mid_vx = cast(px - 0.5 * wx - origins["v"][0])
+        self._mid_vy = cast(py - 0.5 * wy - origins["v"][1])
+        self._back_x = cast(px - wx - ox)
+        self._back_y = cast(py - wy - oy)
         self._dt_x = dtype.type(dt / hx)
         self._dt_y = dtype.type(dt / hy)
 
@@ -476,10 +485,10 @@ class SmokeSimulator:
         self._scale_y = cast(np.concatenate([a.ravel() for a in sy]))
 
         n = px.size
+        # Scratch: positions (2), midpoint velocities (2), interpolation temporaries (4).
         self._buffers = tuple(np.empty(n, dtype) for _ in range(8))
         self._outside = np.empty(nc, bool)
         self._idx = np.empty(n, np.intp)
-        self._ix = np.empty(n, np.intp)
         # (clamp x, clamp y, stride) of the centre, u and v grids
         self._grids = (
             (_below(nx - 1, dtype), _below(ny - 1, dtype), nx),
@@ -599,11 +608,12 @@ class SmokeSimulator:
         return 0.0 if speed == 0.0 else float(np.abs(div).max()) * min(hx, hy) / speed
 
     def _advect(self) -> None:
+        """Semi-Lagrangian step of all four fields into the spare set, which becomes current."""
         u, v, rho, temp = self._fields[0]
         new_u, new_v, new_rho, new_temp = self._fields[1]
         cen, seg_u, seg_v = self._seg
         bx, by, um, vm, t1, t2, t3, t4 = self._buffers
-        idx, ix = self._idx, self._ix
+        idx = self._idx
         ny, nx = rho.shape
 
         # Start velocities at every point, as sums of face values (see _scale_x/_scale_y).
@@ -630,10 +640,10 @@ class SmokeSimulator:
         np.subtract(self._mid_vx, um, out=t1)
         np.subtract(self._mid_vy, vm, out=t2)
         hi_x, hi_y, stride = self._grids[1]
-        _locate(bx, by, hi_x, hi_y, stride, idx, ix)
+        _locate(bx, by, hi_x, hi_y, stride, idx, t3, t4)
         _lerp(u.ravel(), stride, idx, bx, by, um, t3, t4)
         hi_x, hi_y, stride = self._grids[2]
-        _locate(t1, t2, hi_x, hi_y, stride, idx, ix)
+        _locate(t1, t2, hi_x, hi_y, stride, idx, t3, t4)
         _lerp(v.ravel(), stride, idx, t1, t2, vm, t3, t4)
 
         # Departure points, then each grid samples its own field there.
@@ -652,7 +662,7 @@ class SmokeSimulator:
         outputs = ((new_rho, rho, new_temp, temp), (new_u, u), (new_v, v))
         for seg, (hi_x, hi_y, stride), fields in zip(self._seg, self._grids, outputs, strict=True):
             fx, fy, i = bx[seg], by[seg], idx[seg]
-            _locate(fx, fy, hi_x, hi_y, stride, i, ix[seg])
+            _locate(fx, fy, hi_x, hi_y, stride, i, t1[seg], t2[seg])
             for new, old in zip(fields[::2], fields[1::2], strict=True):
                 _lerp(old.ravel(), stride, i, fx, fy, new.ravel(), t1[seg], t2[seg])
         if self._inflow:
@@ -671,6 +681,7 @@ class SmokeSimulator:
 
     def _add_buoyancy(self, u: np.ndarray, v: np.ndarray, rho: np.ndarray,
                       temp: np.ndarray) -> None:
+        """Add ``dt * f`` to the faces, f averaged from the two cell centres beside each."""
         cfg = self.config
         lift = self._div
         np.multiply(temp, cfg.beta, out=lift)
@@ -689,6 +700,7 @@ class SmokeSimulator:
             u[:, 1:-1] += lift_x[:, 1:]
 
     def _project(self, u: np.ndarray, v: np.ndarray) -> None:
+        """Subtract the gradient that leaves (u, v) discretely divergence-free, in place."""
         div = self._div
         np.subtract(u[:, 1:], u[:, :-1], out=div)
         dv = np.subtract(v[1:], v[:-1])

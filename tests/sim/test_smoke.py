@@ -92,14 +92,16 @@ def test_smoke_conserved_within_the_bilinear_advection_loss() -> None:
 
 
 def test_sources_emit_at_their_rate_and_decay_is_per_second() -> None:
+    """A disc emits rate * pi r^2 per second; a point, a half-cell disc; an edge, half a disc."""
     still = {"alpha": 0.0, "beta": 0.0}
     point = FireSource(position=(30.0, 30.0), radius=0.0, smoke_rate=2.0, heat_rate=1.0)
+    edge = FireSource(position=(0.0, 60.0), radius=5.0, smoke_rate=1.0, heat_rate=1.0)
     for dt in (0.25, 1.0):
         config = SmokeConfig(grid=(32, 32), dt=dt, **still)
-        sim = SmokeSimulator(config, [PLUME, point])
+        sim = SmokeSimulator(config, [PLUME, point, edge])
         sim.run(int(10.0 / dt))
         cell = config.cell_size[0] * config.cell_size[1]
-        disc = 16.0 * np.pi + 2.0 * np.pi * (0.5 * config.cell_size[0]) ** 2
+        disc = 16.0 * np.pi + 2.0 * np.pi * (0.5 * config.cell_size[0]) ** 2 + 12.5 * np.pi
         assert sim.density.sum() * cell == pytest.approx(10.0 * disc, rel=1e-12)
         assert not sim.u.any() and not sim.v.any()
 
@@ -172,6 +174,18 @@ def test_wind_carries_smoke_downwind() -> None:
     assert y - y0 == pytest.approx(-10.0, abs=0.5)
     sim.run(60)
     assert sim.density.sum() < 0.05 * total
+
+
+def test_open_top_lets_the_plume_out() -> None:
+    totals = {}
+    for boundary in ("closed", "open"):
+        sim = SmokeSimulator(SmokeConfig(grid=(32, 32), beta=0.05, boundary=boundary), [PLUME])
+        sim.run(300)
+        totals[boundary] = sim.density.sum()
+        # Three walls and no sources of air: what leaves through the top comes back in.
+        assert float(sim.v[-1].sum()) == pytest.approx(0.0, abs=1e-9)
+        assert (np.abs(sim.v[-1]).max() > 0.1) == (boundary == "open")
+    assert totals["open"] < 0.7 * totals["closed"]
 
 
 def test_viscosity_slows_the_flow() -> None:
