@@ -1,0 +1,166 @@
+"""Expected information distributions (EIDs): where a measurement is worth taking.
+
+Each EID maps the uncertainty map V (ny, nx) and the sensor-performance map M (ny, nx),
+both indexed [y, x], to a nonnegative grid of the same shape:
+
+- ``baseline``: V itself; smoke is ignored.
+- ``mask``: V * M, the paper's Phi_1.
+- ``shannon``: the paper's Phi_2, the Shannon entropy of the likelihood of a full
+  uncertainty reduction over a set of possible readings (see :func:`shannon_eid`).
+
+:func:`normalise` turns any of them into the probability grid the planner takes.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+from scipy.ndimage import gaussian_filter
+
+from sim.sensor import visibility
+
+EIDMethod = Literal["baseline", "mask", "shannon"]
+EID_METHODS: tuple[str, ...] = ("baseline", "mask", "shannon")
+
+EID_CUTOFF = 0.25
+"""Cutoff density the authors' code uses for the sensor-performance map of the EIDs."""
+
+
+def _check(name: str, grid: np.ndarray) -> np.ndarray:
+    grid = np.asarray(grid, dtype=float)
+    if grid.ndim != 2:
+        raise ValueError(f"{name} must be a 2-D grid (ny, nx), got shape {grid.shape}")
+    if not np.all(np.isfinite(grid)):
+        raise ValueError(f"{name} must contain only finite values")
+    if np.any(grid < 0):
+        raise ValueError(f"{name} must be nonnegative")
+    return grid
+
+
+def sensor_performance(density: np.ndarray, *, cutoff: float = EID_CUTOFF, normalise: bool = True) -> np.ndarray:
+    """The sensor-performance map M (ny, nx) in [0, 1] of a smoke frame.
+
+    The paper's visibility model with the EIDs' cutoff (0.25 of the normalised density in the
+    authors' code); ``normalise`` divides the frame by its maximum first.
+    """
+    return visibility(_check("density", density), cutoff, normalise=normalise)
+
+
+def baseline_eid(v: np.ndarray, m: np.ndarray | None = None) -> np.ndarray:
+    """The baseline EID: V itself (ny, nx); ``m`` is accepted and ignored."""
+    return _check("v", v).copy()
+
+
+def mask_eid(v: np.ndarray, m: np.ndarray) -> np.ndarray:
+    """The smoke-mask EID Phi_1 = V * M (pointwise), (ny, nx)."""
+    v, m = _check("v", v), _check("m", m)
+    if v.shape != m.shape:
+        raise ValueError(f"v and m must have the same shape, got {v.shape} and {m.shape}")
+    return v * m
+
+
+def shannon_eid(
+    v: np.ndarray,
+    m: np.ndarray,
+    *,
+    n_readings: int = 10,
+    spread_ratio: float = 0.2,
+    spread: float | Literal["inverse"] = 0.05,
+    filter_sigma: float = 1.0,
+    noise_sigma: float = 0.1,
+    rng: np.random.Generator | int | None = None,
+) -> np.ndarray:
+    """The Shannon-entropy EID Phi_2 = H(D_s) per cell, (ny, nx).
+
+    For each cell s a set D_s of possible readings d around V(s) is formed; the likelihood
+    of a maximal uncertainty reduction is P(d, m) = exp(-V(s) (d / V(s) - m)^2 / a) and the
+    EID is H(D_s) = -sum over D_s of P log2 P. Where the paper is vague:
+
+    - D_s is ``n_readings`` readings evenly spaced over V(s) (1 +/- ``spread_ratio``), as in
+      the authors' code (10 readings, +/- 20 %). Given ``rng`` (a Generator or a seed), the
+      readings are instead drawn from N(V(s), (``noise_sigma`` V(s))^2), the paper's noise
+      model, so the same seed gives the same EID.
+    - The paper's Gaussian filter on D_s is a spatial Gaussian filter of each reading grid
+      with standard deviation ``filter_sigma`` cells (0 turns it off), which spreads the
+      noise of neighbouring readings before the entropy.
+    - The spread a: a float is a in units of max(V), so a = ``spread`` * max(V) and the EID
+      does not depend on the map's units; the default 0.05 puts the entropy's maximum
+      (P = 1/e) on clear, well-above-background cells, and makes it fall off fast with
+      smoke, as the paper's Fig. 4 shows. ``"inverse"`` ties a to 1 / V(s) per cell, as the
+      authors' code does (for reproduction runs on maps whose peaks are about 1).
+
+    Examples
+    --------
+    >>> v = np.full((4, 4), 0.5); clear = np.ones((4, 4)); smoky = np.zeros((4, 4))
+    >>> bool(shannon_eid(v, clear).mean() > shannon_eid(v, smoky).mean())
+    True
+    """
+    v, m = _check("v", v), _check("m", m)
+    if v.shape != m.shape:
+        raise ValueError(f"v and m must have the same shape, got {v.shape} and {m.shape}")
+    if n_readings < 1:
+        raise ValueError(f"n_readings must be at least 1, got {n_readings}")
+    if filter_sigma < 0:
+        raise ValueError(f"filter_sigma must be nonnegative, got {filter_sigma}")
+    vmax = v.max(initial=0.0)
+    if vmax == 0:
+        return np.zeros_like(v)
+    if rng is None:
+        offsets = np.linspace(-spread_ratio, spread_ratio, n_readings)
+        readings = v[None] * (1.0 + offsets[:, None, None])
+    else:
+        gen = np.random.default_rng(rng)
+        readings = v[None] * (1.0 + noise_sigma * gen.standard_normal((n_readings, *v.shape)))
+    if filter_sigma > 0:
+        readings = gaussian_filter(readings, sigma=(0.0, filter_sigma, filter_sigma), mode="nearest")
+    if spread == "inverse":
+        a = 1.0 / np.maximum(v, np.finfo(float).tiny)
+    elif isinstance(spread, (int, float)) and spread > 0:
+        a = float(spread) * vmax
+    else:
+        raise ValueError(f"spread must be a positive number or 'inverse', got {spread!r}")
+    safe_v = np.maximum(v, np.finfo(float).tiny)
+    exponent = -v[None] * (readings / safe_v[None] - m[None]) ** 2 / a
+    p = np.exp(exponent)
+    plogp = np.where(p > 0, p * exponent / np.log(2.0), 0.0)
+    return -plogp.sum(axis=0)
+
+
+def compute_eid(
+    method: str,
+    v: np.ndarray,
+    density: np.ndarray | None,
+    *,
+    cutoff: float = EID_CUTOFF,
+    normalise_density: bool = True,
+    **shannon_options: object,
+) -> np.ndarray:
+    """The EID (ny, nx) of ``method`` for uncertainty ``v`` and a smoke frame ``density``.
+
+    ``density`` (ny, nx) is turned into the sensor-performance map with ``cutoff``; None
+    means clear air (M = 1). ``shannon_options`` go to :func:`shannon_eid`.
+    """
+    v = _check("v", v)
+    if density is None:
+        m = np.ones_like(v)
+    else:
+        m = sensor_performance(density, cutoff=cutoff, normalise=normalise_density)
+        if m.shape != v.shape:
+            raise ValueError(f"density must have the map's shape {v.shape}, got {m.shape}")
+    if method == "baseline":
+        return baseline_eid(v, m)
+    if method == "mask":
+        return mask_eid(v, m)
+    if method == "shannon":
+        return shannon_eid(v, m, **shannon_options)
+    raise ValueError(f"method must be one of {', '.join(EID_METHODS)}, got {method!r}")
+
+
+def normalise(eid: np.ndarray) -> np.ndarray:
+    """The EID as a probability grid (ny, nx) summing to 1; a zero EID becomes uniform."""
+    eid = _check("eid", eid)
+    total = eid.sum()
+    if total <= 0:
+        return np.full_like(eid, 1.0 / eid.size)
+    return eid / total

@@ -1,0 +1,222 @@
+"""The closed loop of a search (the paper's Algorithm 1), simulated in-process.
+
+Time runs in steps of ``step_seconds`` from 0 to t_f. At each step every agent moves one
+step along its plan and measures: V <- (1 - m w) V over its footprint w, with m the
+visibility of the true smoke there and then. Moving targets move and their peak goes
+back to its initial height. Every t_u steps the smoke frame advances, the EID is recomputed
+from V and the current smoke, and all agents re-plan from where they are.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from tqdm import tqdm
+
+from mission_service.planning.baselines import Lawnmower, greedy_plan
+from mission_service.planning.belief import UncertaintyMap, uncertainty_reduction_pct
+from mission_service.planning.eid import EID_CUTOFF, compute_eid, normalise
+from mission_service.planning.ergodic import Basis, metric_from_coefficients, unit_metric
+from mission_service.planning.optimizer import Plan, PlannerConfig, plan_ergodic, shift_plan
+from sim.forecast import SmokeForecast
+from sim.sensor import Sensor
+from sim.world import Scenario, move_targets, target_positions
+
+METHODS: tuple[str, ...] = ("ergodic-baseline", "ergodic-mask", "ergodic-shannon", "lawnmower", "greedy")
+
+
+@dataclass(frozen=True)
+class EpisodeConfig:
+    """Options of one search episode.
+
+    Attributes
+    ----------
+    method : one of :data:`METHODS`.
+    t_final : t_f, steps.
+    t_update : t_u, steps between re-plans.
+    step_seconds : sim seconds per step (the smoke forecast's clock).
+    planner : ergodic planner options; its horizon and maximum step also bound the baselines.
+    sensor : the drones' camera (footprint and measurement cutoff).
+    eid_cutoff : cutoff density of the EIDs' sensor-performance map.
+    greedy_eid : the EID greedy search climbs.
+    seed : seed of the targets' motion.
+    """
+
+    method: str = "ergodic-shannon"
+    t_final: int = 100
+    t_update: int = 20
+    step_seconds: float = 1.0
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    sensor: Sensor = field(default_factory=Sensor)
+    eid_cutoff: float = EID_CUTOFF
+    greedy_eid: str = "shannon"
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise ValueError(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
+        if self.t_final < 1:
+            raise ValueError(f"t_final must be at least 1 step, got {self.t_final}")
+        if self.t_update < 1:
+            raise ValueError(f"t_update must be at least 1 step, got {self.t_update}")
+        if self.step_seconds <= 0:
+            raise ValueError(f"step_seconds must be positive, got {self.step_seconds}")
+
+    @property
+    def eid_method(self) -> str:
+        """The EID the method plans on."""
+        return self.method.removeprefix("ergodic-") if self.method.startswith("ergodic-") else self.greedy_eid
+
+
+@dataclass
+class EpisodeResult:
+    """What an episode did, step by step.
+
+    Attributes
+    ----------
+    method : the search method.
+    times : (S + 1,) sim seconds of each record (step 0 is the start).
+    total_uncertainty : (S + 1,) sum of V.
+    ergodic_metric : (S + 1,) unit-square metric of the executed trajectories so far
+        against the EID of the time.
+    positions : (N, S + 1, 2) metres.
+    final_map : (ny, nx) V at t_f.
+    final_eid : (ny, nx) the last EID planned on (normalised).
+    plans : per re-plan, (N, T, 2) the planned trajectories.
+    iterations : per re-plan, solver iterations (ergodic methods; empty otherwise).
+    replan_seconds : per re-plan, wall seconds.
+    seconds : wall seconds of the whole episode.
+    """
+
+    method: str
+    times: np.ndarray
+    total_uncertainty: np.ndarray
+    ergodic_metric: np.ndarray
+    positions: np.ndarray
+    final_map: np.ndarray
+    final_eid: np.ndarray
+    plans: list[np.ndarray]
+    iterations: list[int]
+    replan_seconds: list[float]
+    seconds: float
+
+    @property
+    def uncertainty_reduction_pct(self) -> float:
+        """(1 - sum V_final / sum V_initial) x 100."""
+        return uncertainty_reduction_pct(float(self.total_uncertainty[0]), float(self.total_uncertainty[-1]))
+
+    @property
+    def mean_iterations(self) -> float | None:
+        """Mean solver iterations per re-plan, or None for methods without a solver."""
+        return float(np.mean(self.iterations)) if self.iterations else None
+
+
+def run_episode(
+    scenario: Scenario,
+    smoke: SmokeForecast,
+    config: EpisodeConfig = EpisodeConfig(),
+    *,
+    progress: bool = False,
+) -> EpisodeResult:
+    """Run one search episode and record it.
+
+    Parameters
+    ----------
+    scenario : the world: targets, drones' starts, the map grid.
+    smoke : the true smoke on the scenario's grid (frames (T, ny, nx)), read at each
+        re-plan time; measurements between re-plans see the frame of the last re-plan,
+        as the planner does (the paper's Algorithm 1).
+    config : method and loop options.
+    progress : show a tqdm bar of the steps.
+    """
+    if smoke.shape != scenario.shape:
+        smoke = smoke.resampled(scenario.shape)
+    began = time.perf_counter()
+    rng = np.random.default_rng(config.seed)
+    belief = UncertaintyMap.from_scenario(scenario)
+    extent = scenario.extent
+    planner = config.planner
+    horizon = planner.horizon
+    step = planner.step_bound(extent)
+    basis = Basis(extent=extent, n_modes=planner.n_modes)
+    moving = np.array([t.moving for t in scenario.targets], dtype=bool)
+    targets = target_positions(scenario.targets)
+    cell = min(scenario.cell_size)
+    lawnmower = (
+        Lawnmower.build(scenario.starts, extent, step, lane_spacing=2.0 * config.sensor.radius)
+        if config.method == "lawnmower" else None
+    )
+
+    positions = scenario.starts.copy()
+    n_steps = config.t_final
+    trail = np.empty((len(positions), n_steps + 1, 2))
+    trail[:, 0] = positions
+    totals = np.empty(n_steps + 1)
+    metrics = np.empty(n_steps + 1)
+    totals[0] = belief.total()
+    sums = np.zeros((planner.n_modes, planner.n_modes))
+    plans: list[np.ndarray] = []
+    iterations: list[int] = []
+    replan_seconds: list[float] = []
+    previous: Plan | None = None
+    plan_start = 0
+    current: np.ndarray = np.empty(0)
+    frame = smoke.frame(0.0)
+    phi = np.empty(0)
+    phik = np.empty(0)
+
+    def replan(t: int) -> None:
+        nonlocal previous, plan_start, current, frame, phi, phik
+        frame = smoke.frame(t * config.step_seconds)
+        eid = compute_eid(config.eid_method, belief.values, frame, cutoff=config.eid_cutoff)
+        phi = normalise(eid)
+        phik = basis.distribution_coefficients(phi)
+        tic = time.perf_counter()
+        if config.method.startswith("ergodic-"):
+            guess = None if previous is None else shift_plan(previous, t - plan_start, positions)
+            previous = plan_ergodic(phi, positions, extent, planner, initial_guess=guess)
+            current = previous.trajectories
+            iterations.append(previous.iterations)
+        elif lawnmower is not None:
+            current = lawnmower.plan(t, horizon)
+        else:
+            current = greedy_plan(phi, positions, extent, horizon, step, claim_radius=config.sensor.reach)
+        replan_seconds.append(time.perf_counter() - tic)
+        plans.append(current)
+        plan_start = t
+
+    replan(0)
+    sums += basis.coefficients(positions) * len(positions)
+    metrics[0] = unit_metric(metric_from_coefficients(sums / len(positions), phik, basis.weights), extent)
+
+    for t in tqdm(range(1, n_steps + 1), disable=not progress, desc=config.method, unit="step"):
+        index = min(t - plan_start, current.shape[1] - 1)
+        positions = current[:, index].copy()
+        trail[:, t] = positions
+        belief.apply_factor(config.sensor.observation_factor(positions, frame, extent))
+        if moving.any():
+            targets, moved = move_targets(targets, moving, extent, cell, rng)
+            for i in np.flatnonzero(moved):
+                belief.reset_peak(int(i), targets[i])
+        totals[t] = belief.total()
+        if t % config.t_update == 0 and t < n_steps:
+            replan(t)
+        sums += basis.coefficients(positions) * len(positions)
+        count = len(positions) * (t + 1)
+        metrics[t] = unit_metric(metric_from_coefficients(sums / count, phik, basis.weights), extent)
+
+    return EpisodeResult(
+        method=config.method,
+        times=np.arange(n_steps + 1) * config.step_seconds,
+        total_uncertainty=totals,
+        ergodic_metric=metrics,
+        positions=trail,
+        final_map=belief.values,
+        final_eid=phi,
+        plans=plans,
+        iterations=iterations,
+        replan_seconds=replan_seconds,
+        seconds=time.perf_counter() - began,
+    )
