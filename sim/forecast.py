@@ -82,6 +82,8 @@ class SmokeForecast:
         """
         if method not in ("nearest", "linear"):
             raise ValueError(f"method must be 'nearest' or 'linear', got {method!r}")
+        if not np.isfinite(t):
+            raise ValueError(f"t must be a finite time, got {t!r}")
         times = self.times
         t = float(np.clip(t, times[0], times[-1]))
         k = int(np.searchsorted(times, t, side="right")) - 1

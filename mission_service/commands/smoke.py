@@ -25,10 +25,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "smoke",
         help="simulate wildfire smoke and write a forecast (.npz) and a picture (.png)",
-        description=__doc__.splitlines()[0],
+        description="Simulate a seeded wildfire's smoke and write its forecast and a picture.",
     )
     parser.add_argument("--grid", type=int, default=64, metavar="N", help="cells per side (>= 8)")
-    parser.add_argument("--steps", type=int, default=400, metavar="S", help="number of time steps")
+    parser.add_argument("--steps", type=int, default=400, metavar="S", help=f"time steps of {default_smoke_config().dt:g} s (default 400)")
     parser.add_argument("--seed", type=int, default=0, metavar="K", help="places 1-3 fires")
     parser.add_argument(
         "--extent", type=float, nargs=2, default=(100.0, 100.0), metavar=("LX", "LY"),

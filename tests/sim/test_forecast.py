@@ -31,6 +31,8 @@ def test_frames_nearest_linear_and_clamped() -> None:
     assert fc.density[0, 0, 0] == 0.0
     with pytest.raises(ValueError, match="method"):
         fc.frame(1.0, method="cubic")
+    with pytest.raises(ValueError, match="t must"):
+        fc.frame(float("nan"))
 
 
 def test_save_load_round_trip(tmp_path: Path) -> None:
