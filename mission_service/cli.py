@@ -14,7 +14,6 @@ from collections.abc import Sequence
 # Subcommand modules under mission_service.commands, in the order --help lists them.
 COMMANDS: tuple[str, ...] = (
     "smoke",
-    "scenario",
     "metric",
     "plan",
     "episode",

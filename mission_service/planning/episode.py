@@ -88,6 +88,8 @@ class EpisodeResult:
     iterations : per re-plan, solver iterations (ergodic methods; empty otherwise).
     replan_seconds : per re-plan, wall seconds.
     seconds : wall seconds of the whole episode.
+    snapshots : (step, V (ny, nx), smoke frame (ny, nx)) every ``snapshot_every`` steps,
+        when asked for (for animations).
     """
 
     method: str
@@ -101,6 +103,7 @@ class EpisodeResult:
     iterations: list[int]
     replan_seconds: list[float]
     seconds: float
+    snapshots: list[tuple[int, np.ndarray, np.ndarray]] = field(default_factory=list)
 
     @property
     def uncertainty_reduction_pct(self) -> float:
@@ -119,6 +122,7 @@ def run_episode(
     config: EpisodeConfig = EpisodeConfig(),
     *,
     progress: bool = False,
+    snapshot_every: int = 0,
 ) -> EpisodeResult:
     """Run one search episode and record it.
 
@@ -130,6 +134,7 @@ def run_episode(
         as the planner does (the paper's Algorithm 1).
     config : method and loop options.
     progress : show a tqdm bar of the steps.
+    snapshot_every : keep V and the smoke frame every this many steps (0: never).
     """
     if smoke.shape != scenario.shape:
         smoke = smoke.resampled(scenario.shape)
@@ -188,6 +193,9 @@ def run_episode(
         plan_start = t
 
     replan(0)
+    snapshots: list[tuple[int, np.ndarray, np.ndarray]] = []
+    if snapshot_every:
+        snapshots.append((0, belief.values, frame))
     sums += basis.coefficients(positions) * len(positions)
     metrics[0] = unit_metric(metric_from_coefficients(sums / len(positions), phik, basis.weights), extent)
 
@@ -206,6 +214,8 @@ def run_episode(
         sums += basis.coefficients(positions) * len(positions)
         count = len(positions) * (t + 1)
         metrics[t] = unit_metric(metric_from_coefficients(sums / count, phik, basis.weights), extent)
+        if snapshot_every and t % snapshot_every == 0:
+            snapshots.append((t, belief.values, frame))
 
     return EpisodeResult(
         method=config.method,
@@ -219,4 +229,5 @@ def run_episode(
         iterations=iterations,
         replan_seconds=replan_seconds,
         seconds=time.perf_counter() - began,
+        snapshots=snapshots,
     )

@@ -1,0 +1,50 @@
+"""``mission-service experiment``: the paper's experiments on seeded random maps."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from mission_service.experiments import markdown_table, run_experiment, write_report
+from mission_service.planning.episode import METHODS
+
+
+def _team_sizes(text: str) -> tuple[int, ...]:
+    try:
+        sizes = tuple(int(part) for part in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected team sizes like 2,5,10, got {text!r}") from None
+    if not sizes or min(sizes) < 1:
+        raise argparse.ArgumentTypeError(f"team sizes must be >= 1, got {text!r}")
+    return sizes
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
+    """Register the ``experiment`` subcommand."""
+    parser = subparsers.add_parser(
+        "experiment",
+        help="run every method on seeded random maps and compare with the paper",
+        description="Run one episode per map and method; write summary.json, table.md and box plots.",
+    )
+    parser.add_argument("--targets", choices=("static", "moving"), required=True)
+    parser.add_argument("--maps", type=int, default=10, metavar="M", help="maps per team size (default 10)")
+    parser.add_argument("--drones", type=_team_sizes, default=(2, 5, 10), metavar="N,N,...", help="team sizes (default 2,5,10)")
+    parser.add_argument("--seed", type=int, default=0, metavar="S", help="base seed (default 0)")
+    parser.add_argument("--methods", type=lambda s: tuple(s.split(",")), default=METHODS, metavar="M,M,...",
+                        help="subset of " + ",".join(METHODS))
+    parser.add_argument("--tf", type=int, default=100, metavar="STEPS", help="t_f (default 100)")
+    parser.add_argument("--tu", type=int, default=20, metavar="STEPS", help="t_u (default 20)")
+    parser.add_argument("--workers", type=int, default=None, metavar="W", help="processes (default: all cores)")
+    parser.add_argument("--out", type=Path, required=True, metavar="DIR")
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    summary = run_experiment(
+        args.targets, maps=args.maps, drones=args.drones, seed=args.seed, methods=args.methods,
+        t_final=args.tf, t_update=args.tu, workers=args.workers,
+    )
+    paths = write_report(summary, args.out)
+    print(markdown_table(summary))
+    print("wrote " + ", ".join(str(p) for p in paths))
+    return 0
