@@ -53,7 +53,7 @@ class Sensor:
     ----------
     radius : metres. For ``kind="disc"`` every cell centre within ``radius`` is seen with
         weight 1; for ``kind="gaussian"`` the weight is exp(-d^2 / (2 radius^2)), cut at
-        3 radius.
+        the distance 3 radius (a disc, not a square).
     kind : "gaussian" or "disc".
     cutoff : the cutoff density c of the visibility model (normalised density units).
     normalise_density : normalise each smoke frame by its maximum before the visibility.
@@ -85,12 +85,11 @@ class Sensor:
         p = np.asarray(positions, dtype=float).reshape(-1, 2)
         dx = x[None, :] - p[:, 0:1]
         dy = y[None, :] - p[:, 1:2]
-        if self.kind == "gaussian":
-            wx = np.exp(-0.5 * (dx / self.radius) ** 2) * (np.abs(dx) <= self.reach)
-            wy = np.exp(-0.5 * (dy / self.radius) ** 2) * (np.abs(dy) <= self.reach)
-            return wy[:, :, None] * wx[:, None, :]
         d2 = dy[:, :, None] ** 2 + dx[:, None, :] ** 2
-        return (d2 <= self.radius**2).astype(float)
+        within = d2 <= self.reach**2
+        if self.kind == "gaussian":
+            return np.exp(-0.5 * d2 / self.radius**2) * within
+        return within.astype(float)
 
     def visibility(self, density: np.ndarray) -> np.ndarray:
         """Visibility m (same shape) of a smoke frame under this sensor's cutoff."""
