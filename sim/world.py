@@ -150,13 +150,19 @@ def generate_scenario(
         raise ValueError(f"n_targets must be nonnegative, got {n_targets}")
     if cell_size <= 0:
         raise ValueError(f"cell_size must be positive, got {cell_size}")
-    rng = np.random.default_rng(seed)
     ny, nx = shape
+    if n_targets > 0 and min(ny, nx) < 2 * fwhm_cells:
+        raise ValueError(
+            f"shape {tuple(shape)} is too small for targets a FWHM ({fwhm_cells} cells) from every "
+            f"border: each side needs at least {2 * fwhm_cells} cells"
+        )
+    rng = np.random.default_rng(seed)
     extent = (nx * cell_size, ny * cell_size)
     sigma = fwhm_cells * cell_size / FWHM_PER_SIGMA
     margin = fwhm_cells * cell_size
     lo = np.array([margin, margin])
     hi = np.array([extent[0] - margin, extent[1] - margin])
+    hi = np.maximum(hi, lo)  # lo > hi only without targets (refused above otherwise)
     positions = rng.uniform(lo, hi, size=(n_targets, 2))
     peaks = rng.uniform(0.5, 1.0, size=n_targets)
     targets = tuple(
