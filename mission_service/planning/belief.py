@@ -56,12 +56,22 @@ class UncertaintyMap:
     peaks: np.ndarray
 
     def __post_init__(self) -> None:
+        try:
+            self.layers = np.asarray(self.layers, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError("layers must be a numeric array (P + 1, ny, nx)") from None
+        try:
+            self.peaks = np.asarray(self.peaks, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError("peaks must be a numeric array (P, 2)") from None
         if self.layers.ndim != 3 or len(self.layers) < 1:
             raise ValueError(f"layers must have shape (P + 1, ny, nx), got {self.layers.shape}")
         for i, layer in enumerate(self.layers):
             _check_grid(f"layers[{i}]", layer)
         if self.peaks.shape != (len(self.layers) - 1, 2):
             raise ValueError(f"peaks must have shape ({len(self.layers) - 1}, 2), got {self.peaks.shape}")
+        if not (np.all(np.isfinite(self.peaks)) and np.all(self.peaks > 0)):
+            raise ValueError("peaks must hold positive, finite heights and sigmas")
 
     @classmethod
     def from_grid(cls, grid: np.ndarray, extent: tuple[float, float]) -> UncertaintyMap:
@@ -121,12 +131,14 @@ class UncertaintyMap:
         """A target moved: redraw its peak at ``position`` (metres) at its initial height."""
         if not 0 <= index < len(self.peaks):
             raise ValueError(f"peak index {index} out of range 0..{len(self.peaks) - 1}")
+        if np.shape(position) != (2,) or not np.all(np.isfinite(position)):
+            raise ValueError(f"position must be a finite (x, y), got {position}")
         height, sigma = self.peaks[index]
         self.layers[index] = gaussian_peak(position, height, sigma, self.extent, self.shape)
 
 
 def uncertainty_reduction_pct(initial_total: float, final_total: float) -> float:
     """(1 - final / initial) x 100: the percentage of the initial uncertainty removed."""
-    if initial_total <= 0:
+    if not (np.isfinite(initial_total) and initial_total > 0):
         raise ValueError(f"initial_total must be positive, got {initial_total}")
     return (1.0 - final_total / initial_total) * 100.0
