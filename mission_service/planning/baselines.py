@@ -124,6 +124,12 @@ def greedy_plan(
     """
     if max_step <= 0:
         raise ValueError(f"max_step must be positive, got {max_step}")
+    if not (np.isfinite(claim_radius) and claim_radius >= 0):
+        # a goal must claim at least its own cell, or an agent could pick it again and
+        # again at no cost and the search would never end
+        raise ValueError(f"claim_radius must be nonnegative, got {claim_radius}")
+    if horizon < 1:
+        raise ValueError(f"horizon must be at least 1, got {horizon}")
     eid = np.asarray(eid, dtype=float)
     x, y = cell_centres(extent, eid.shape)
     cells = np.stack(np.meshgrid(x, y), axis=-1).reshape(-1, 2)
