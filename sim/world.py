@@ -127,6 +127,7 @@ def generate_scenario(
     fwhm_cells: float = 10.0,
     moving: bool = False,
     n_fires: int = 1,
+    fire_radius: float = 0.06,
     noise_range: tuple[float, float] = (1e-3, 1e-2),
 ) -> Scenario:
     """Draw a random search scenario from a seed.
@@ -135,7 +136,9 @@ def generate_scenario(
     a background noise floor drawn from U(1e-3, 1e-2) per cell, 5 drones, one fire at a
     random position. Peak heights are drawn from U(0.5, 1) and targets keep a FWHM's margin
     from the borders; fires are placed by :func:`sim.smoke.random_fire_sources` (the south
-    of the space, so their plumes rise north across the map); drones start anywhere.
+    of the space, so their plumes rise north across the map) as discs ``fire_radius`` of the
+    shorter side wide (a fire front, not a camp fire: 6 m on a 100 m map); drones start
+    anywhere.
 
     Parameters
     ----------
@@ -169,7 +172,9 @@ def generate_scenario(
         Target(position=(float(p[0]), float(p[1])), peak=float(h), sigma=sigma, moving=moving)
         for p, h in zip(positions, peaks)
     )
-    fires = random_fire_sources(extent, rng, count=n_fires)
+    fires = tuple(
+        replace(fire, radius=fire_radius * min(extent)) for fire in random_fire_sources(extent, rng, count=n_fires)
+    )
     starts = rng.uniform([0.0, 0.0], extent, size=(n_drones, 2))
     noise = rng.uniform(noise_range[0], noise_range[1], size=(ny, nx))
     return Scenario(
@@ -231,12 +236,14 @@ def scenario_smoke(
 ) -> SmokeForecast:
     """The true smoke of a scenario over mission times ``frame_times`` (seconds).
 
-    Its fires are simulated on a ``grid``-cell square grid
-    (:func:`sim.smoke.default_smoke_config`), seeded by the scenario's seed; the fires have
-    burnt for ``spin_up`` seconds when the mission starts at t = 0. Frames are resampled
-    onto the scenario's map grid and carry mission times.
+    Its fires are simulated on a ``grid``-cell square grid with
+    :func:`sim.smoke.default_smoke_config` but a closed top, so the smoke pools under it as
+    under an inversion layer and spreads over a fifth to a third of the map within the
+    mission instead of leaving it as a thin column; seeded by the scenario's seed. The fires
+    have burnt for ``spin_up`` seconds when the mission starts at t = 0. Frames are
+    resampled onto the scenario's map grid and carry mission times.
     """
-    config = default_smoke_config(scenario.extent, grid)
+    config = replace(default_smoke_config(scenario.extent, grid), boundary="closed")
     times = np.asarray(frame_times, dtype=float)
     forecast = simulate_forecast(config, scenario.fires, times + spin_up, rng=scenario.seed, progress=progress)
     shifted = SmokeForecast(density=forecast.density, times=forecast.times - spin_up, extent=forecast.extent)

@@ -64,9 +64,10 @@ def shannon_eid(
     v: np.ndarray,
     m: np.ndarray,
     *,
+    convention: Literal["occlusion", "literal"] = "occlusion",
     n_readings: int = 10,
     spread_ratio: float = 0.2,
-    spread: float | Literal["inverse"] = 0.05,
+    spread: float | Literal["inverse"] = "inverse",
     filter_sigma: float = 1.0,
     noise_sigma: float = 0.1,
     rng: np.random.Generator | int | None = None,
@@ -74,9 +75,16 @@ def shannon_eid(
     """The Shannon-entropy EID Phi_2 = H(D_s) per cell, (ny, nx).
 
     For each cell s a set D_s of possible readings d around V(s) is formed; the likelihood
-    of a maximal uncertainty reduction is P(d, m) = exp(-V(s) (d / V(s) - m)^2 / a) and the
-    EID is H(D_s) = -sum over D_s of P log2 P. Where the paper is vague:
+    is P(d, m) = exp(-V(s) (d / V(s) - m)^2 / a) and the EID is
+    H(D_s) = -sum over D_s of P log2 P. Where the paper is vague or contradicts itself:
 
+    - ``convention``: taken literally (``"literal"``, m the visibility M(s)), a clear cell
+      with d near V(s) has P near 1, so its entropy -P log2 P is near 0, and the entropy
+      peaks where P = 1/e, which for small a is under smoke: on the default scenario 56-88 %
+      of the EID's mass then lies on smoky cells, the opposite of the paper's Fig. 4 and
+      text. ``"occlusion"`` (the default) puts the occlusion 1 - M(s) in place of m, which
+      gives what the paper describes: zero under dense smoke, highest on clear, uncertain
+      cells (74 % of the mass on clear peaks, 3 % on smoky cells, on that scenario).
     - D_s is ``n_readings`` readings evenly spaced over V(s) (1 +/- ``spread_ratio``), as in
       the authors' code (10 readings, +/- 20 %). Given ``rng`` (a Generator or a seed), the
       readings are instead drawn from N(V(s), (``noise_sigma`` V(s))^2), the paper's noise
@@ -84,11 +92,13 @@ def shannon_eid(
     - The paper's Gaussian filter on D_s is a spatial Gaussian filter of each reading grid
       with standard deviation ``filter_sigma`` cells (0 turns it off), which spreads the
       noise of neighbouring readings before the entropy.
-    - The spread a: a float is a in units of max(V), so a = ``spread`` * max(V) and the EID
-      does not depend on the map's units; the default 0.05 puts the entropy's maximum
-      (P = 1/e) on clear, well-above-background cells, and makes it fall off fast with
-      smoke, as the paper's Fig. 4 shows. ``"inverse"`` ties a to 1 / V(s) per cell, as the
-      authors' code does (for reproduction runs on maps whose peaks are about 1).
+    - The spread a: ``"inverse"`` (the default) ties a to 1 / V(s) per cell, as the authors'
+      code does, scaled so the EID does not depend on the map's units: a = max(V)^2 / V(s),
+      which is the authors' a = 1 / V(s) on maps whose highest peak is 1. A number sets
+      a = ``spread`` * max(V) for every cell. On 12 tuning maps (seeds 500-511, not used by
+      the experiments) "inverse" reduced the most uncertainty of the options tried
+      (static targets: 50.0 % against 44.3 % for a = max(V) and 25.5 % for the literal
+      convention with a = 0.05 max(V)).
 
     Examples
     --------
@@ -99,6 +109,8 @@ def shannon_eid(
     v, m = _check("v", v), _check("m", m)
     if v.shape != m.shape:
         raise ValueError(f"v and m must have the same shape, got {v.shape} and {m.shape}")
+    if convention not in ("occlusion", "literal"):
+        raise ValueError(f"convention must be 'occlusion' or 'literal', got {convention!r}")
     if n_readings < 1:
         raise ValueError(f"n_readings must be at least 1, got {n_readings}")
     if filter_sigma < 0:
@@ -115,13 +127,14 @@ def shannon_eid(
     if filter_sigma > 0:
         readings = gaussian_filter(readings, sigma=(0.0, filter_sigma, filter_sigma), mode="nearest")
     if spread == "inverse":
-        a = 1.0 / np.maximum(v, np.finfo(float).tiny)
+        a = vmax**2 / np.maximum(v, np.finfo(float).tiny)
     elif isinstance(spread, (int, float)) and spread > 0:
         a = float(spread) * vmax
     else:
         raise ValueError(f"spread must be a positive number or 'inverse', got {spread!r}")
+    coefficient = m if convention == "literal" else 1.0 - m
     safe_v = np.maximum(v, np.finfo(float).tiny)
-    exponent = -v[None] * (readings / safe_v[None] - m[None]) ** 2 / a
+    exponent = -v[None] * (readings / safe_v[None] - coefficient[None]) ** 2 / a
     p = np.exp(exponent)
     plogp = np.where(p > 0, p * exponent / np.log(2.0), 0.0)
     return -plogp.sum(axis=0)

@@ -41,6 +41,7 @@ class EpisodeConfig:
     sensor : the drones' camera (footprint and measurement cutoff).
     eid_cutoff : cutoff density of the EIDs' sensor-performance map.
     greedy_eid : the EID greedy search climbs.
+    shannon : options of :func:`mission_service.planning.eid.shannon_eid`.
     seed : seed of the targets' motion.
     """
 
@@ -52,6 +53,7 @@ class EpisodeConfig:
     sensor: Sensor = field(default_factory=Sensor)
     eid_cutoff: float = EID_CUTOFF
     greedy_eid: str = "shannon"
+    shannon: dict = field(default_factory=dict)
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -167,15 +169,16 @@ def run_episode(
     replan_seconds: list[float] = []
     previous: Plan | None = None
     plan_start = 0
+    route_step = 0  # lawnmower: how far along their routes (in steps) the agents are
     current: np.ndarray = np.empty(0)
     frame = smoke.frame(0.0)
     phi = np.empty(0)
     phik = np.empty(0)
 
     def replan(t: int) -> None:
-        nonlocal previous, plan_start, current, frame, phi, phik
+        nonlocal previous, plan_start, route_step, current, frame, phi, phik
         frame = smoke.frame(t * config.step_seconds)
-        eid = compute_eid(config.eid_method, belief.values, frame, cutoff=config.eid_cutoff)
+        eid = compute_eid(config.eid_method, belief.values, frame, cutoff=config.eid_cutoff, **config.shannon)
         phi = normalise(eid)
         phik = basis.distribution_coefficients(phi)
         tic = time.perf_counter()
@@ -185,7 +188,10 @@ def run_episode(
             current = previous.trajectories
             iterations.append(previous.iterations)
         elif lawnmower is not None:
-            current = lawnmower.plan(t, horizon)
+            # agents stop at the end of a plan shorter than t_u, so continue from where
+            # they are on their routes, not from step t (which would make them jump)
+            route_step += min(t - plan_start, horizon - 1)
+            current = lawnmower.plan(route_step, horizon)
         else:
             current = greedy_plan(phi, positions, extent, horizon, step, claim_radius=config.sensor.reach)
         replan_seconds.append(time.perf_counter() - tic)

@@ -24,24 +24,39 @@ def test_sensor_performance_uses_normalised_density_and_cutoff():
     np.testing.assert_allclose(m, [[1.0, 0.5], [0.0, 0.0]])
 
 
-def test_shannon_matches_the_formula_for_one_cell():
+@pytest.mark.parametrize("convention, coefficient", [("literal", 0.7), ("occlusion", 0.3)])
+def test_shannon_matches_the_formula_for_one_cell(convention, coefficient):
     v = np.array([[0.8]])
     m = np.array([[0.7]])
     d = 0.8 * (1 + np.linspace(-0.2, 0.2, 10))
     a = 0.05 * 0.8
-    p = np.exp(-0.8 * (d / 0.8 - 0.7) ** 2 / a)
+    p = np.exp(-0.8 * (d / 0.8 - coefficient) ** 2 / a)
     expected = -np.sum(p * np.log2(p))
-    assert shannon_eid(v, m, filter_sigma=0)[0, 0] == pytest.approx(expected, rel=1e-12)
+    out = shannon_eid(v, m, filter_sigma=0, spread=0.05, convention=convention)
+    assert out[0, 0] == pytest.approx(expected, rel=1e-12)
 
 
 def test_shannon_inverse_spread_ties_a_to_one_over_v():
-    v = np.array([[0.5, 2.0]])
+    v = np.array([[0.5, 1.0]])
     m = np.array([[0.3, 0.9]])
-    out = shannon_eid(v, m, spread="inverse", filter_sigma=0)
+    out = shannon_eid(v, m, spread="inverse", filter_sigma=0, convention="literal")
     for j in range(2):
         d = v[0, j] * (1 + np.linspace(-0.2, 0.2, 10))
         p = np.exp(-v[0, j] * (d / v[0, j] - m[0, j]) ** 2 * v[0, j])
         assert out[0, j] == pytest.approx(-np.sum(p * np.log2(p)), rel=1e-12)
+
+
+def test_shannon_does_not_depend_on_the_units_of_v():
+    rng = np.random.default_rng(5)
+    v, m = rng.random((12, 12)) + 0.01, rng.random((12, 12))
+    for spread in ("inverse", 0.5):
+        np.testing.assert_allclose(shannon_eid(v, m, spread=spread), shannon_eid(1000.0 * v, m, spread=spread), rtol=1e-10)
+
+
+def test_literal_shannon_is_zero_on_clear_cells_where_readings_are_certain():
+    v = np.full((3, 3), 0.5)
+    out = shannon_eid(v, np.ones_like(v), convention="literal", spread=100.0, filter_sigma=0)
+    assert out.max() < 0.01
 
 
 def test_shannon_is_low_under_dense_smoke_on_a_peak():
