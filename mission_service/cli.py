@@ -27,20 +27,14 @@ class CLIError(Exception):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """Return the top-level parser with every available subcommand registered."""
+    """Return the top-level parser with every subcommand registered."""
     parser = argparse.ArgumentParser(
         prog="mission-service",
         description="Smoke-aware multi-agent ergodic mission planning for wildfire search.",
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name in COMMANDS:
-        try:
-            module = importlib.import_module(f"mission_service.commands.{name}")
-        except ModuleNotFoundError as exc:
-            if exc.name == f"mission_service.commands.{name}":
-                continue
-            raise
-        module.add_parser(sub)
+        importlib.import_module(f"mission_service.commands.{name}").add_parser(sub)
     return parser
 
 

@@ -58,6 +58,7 @@ class Job:
     t_update: int
     horizon: int
     n_modes: int
+    move_every: int
 
 
 def run_job(job: Job) -> list[dict]:
@@ -69,7 +70,8 @@ def run_job(job: Job) -> list[dict]:
     planner = PlannerConfig(horizon=job.horizon, n_modes=job.n_modes)
     rows = []
     for method in job.methods:
-        config = EpisodeConfig(method=method, t_final=job.t_final, t_update=job.t_update, planner=planner, seed=job.seed)
+        config = EpisodeConfig(method=method, t_final=job.t_final, t_update=job.t_update, planner=planner,
+                               move_every=job.move_every, seed=job.seed)
         result = run_episode(scenario, smoke, config)
         rows.append({
             "map": job.map_index,
@@ -93,6 +95,7 @@ def run_experiment(
     t_update: int = 20,
     horizon: int = 40,
     n_modes: int = 5,
+    move_every: int = 1,
     workers: int | None = None,
     progress: bool = True,
 ) -> dict:
@@ -111,7 +114,7 @@ def run_experiment(
     if unknown:
         raise ValueError(f"methods: unknown {sorted(unknown)}; choose from {', '.join(METHODS)}")
     jobs = [
-        Job(i, n, seed + 1000 * n + i, targets == "moving", tuple(methods), t_final, t_update, horizon, n_modes)
+        Job(i, n, seed + 1000 * n + i, targets == "moving", tuple(methods), t_final, t_update, horizon, n_modes, move_every)
         for n in drones for i in range(maps)
     ]
     rows: list[dict] = []
@@ -121,7 +124,9 @@ def run_experiment(
         for future in tqdm(as_completed(futures), total=len(futures), disable=not progress, desc=f"{targets} maps", unit="map"):
             rows.extend(future.result())
     rows.sort(key=lambda r: (r["drones"], r["map"], METHODS.index(r["method"])))
-    return {"targets": targets, "results": rows}
+    settings = {"maps": maps, "drones": list(drones), "seed": seed, "t_final": t_final, "t_update": t_update,
+                "horizon": horizon, "n_modes": n_modes, "move_every": move_every}
+    return {"targets": targets, "settings": settings, "results": rows}
 
 
 def mean_ci(values: Sequence[float]) -> tuple[float, float]:
@@ -160,8 +165,11 @@ def markdown_table(summary: dict) -> str:
     """``table.md``: per team size and method, means with 95 % CIs; then the comparisons."""
     rows = summary["results"]
     targets = summary["targets"]
+    settings = ", ".join(f"{k} = {v}" for k, v in summary.get("settings", {}).items())
     lines = [
         f"# Experiment: {targets} targets",
+        "",
+        f"Settings: {settings}." if settings else "",
         "",
         "| drones | method | maps | uncertainty reduction % (mean +/- 95% CI) | iterations per re-plan | seconds per episode |",
         "|---:|---|---:|---|---|---:|",

@@ -34,6 +34,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                         help="subset of " + ",".join(METHODS))
     parser.add_argument("--tf", type=int, default=100, metavar="STEPS", help="t_f (default 100)")
     parser.add_argument("--tu", type=int, default=20, metavar="STEPS", help="t_u (default 20)")
+    parser.add_argument("--horizon", type=int, default=40, metavar="T", help="planning horizon (default 40)")
+    parser.add_argument("--modes", type=int, default=5, metavar="K", help="Fourier modes per axis (default 5)")
+    parser.add_argument("--move-every", type=int, default=1, metavar="STEPS",
+                        help="steps between moving targets' chances to move (default 1)")
     parser.add_argument("--workers", type=int, default=None, metavar="W", help="processes (default: all cores)")
     parser.add_argument("--out", type=Path, required=True, metavar="DIR")
     parser.set_defaults(func=run)
@@ -42,7 +46,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     summary = run_experiment(
         args.targets, maps=args.maps, drones=args.drones, seed=args.seed, methods=args.methods,
-        t_final=args.tf, t_update=args.tu, workers=args.workers,
+        t_final=args.tf, t_update=args.tu, horizon=args.horizon, n_modes=args.modes,
+        move_every=args.move_every, workers=args.workers,
     )
     paths = write_report(summary, args.out)
     print(markdown_table(summary))

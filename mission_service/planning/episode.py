@@ -42,6 +42,8 @@ class EpisodeConfig:
     eid_cutoff : cutoff density of the EIDs' sensor-performance map.
     greedy_eid : the EID greedy search climbs.
     shannon : options of :func:`mission_service.planning.eid.shannon_eid`.
+    move_every : steps between the moving targets' chances to move (1: every step, as the
+        authors' code; each chance moves a target with probability 0.5).
     seed : seed of the targets' motion.
     """
 
@@ -54,6 +56,7 @@ class EpisodeConfig:
     eid_cutoff: float = EID_CUTOFF
     greedy_eid: str = "shannon"
     shannon: dict = field(default_factory=dict)
+    move_every: int = 1
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -63,6 +66,8 @@ class EpisodeConfig:
             raise ValueError(f"t_final must be at least 1 step, got {self.t_final}")
         if self.t_update < 1:
             raise ValueError(f"t_update must be at least 1 step, got {self.t_update}")
+        if self.move_every < 1:
+            raise ValueError(f"move_every must be at least 1 step, got {self.move_every}")
         if self.step_seconds <= 0:
             raise ValueError(f"step_seconds must be positive, got {self.step_seconds}")
 
@@ -210,7 +215,7 @@ def run_episode(
         positions = current[:, index].copy()
         trail[:, t] = positions
         belief.apply_factor(config.sensor.observation_factor(positions, frame, extent))
-        if moving.any():
+        if moving.any() and t % config.move_every == 0:
             targets, moved = move_targets(targets, moving, extent, cell, rng)
             for i in np.flatnonzero(moved):
                 belief.reset_peak(int(i), targets[i])
