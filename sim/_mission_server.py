@@ -1,7 +1,8 @@
 """The vehicle side of the MAVLink mission protocol, for the simulated autopilot.
 
 Upload (the vehicle pulls each item with MISSION_REQUEST_INT and re-requests a lost
-one after ``item_timeout_s``, ending every transfer with a MISSION_ACK), download,
+one after ``item_timeout_s``, or at once when the previous item arrives again, and
+ends every transfer with a MISSION_ACK), download,
 clear (MISSION_COUNT 0 or MISSION_CLEAR_ALL) and set-current. One partner at a time:
 another ground station that starts a transfer while one runs is answered
 MAV_MISSION_DENIED. Items are validated as they arrive and a bad one ends the upload
@@ -34,6 +35,10 @@ _POSITIONAL_COMMANDS = frozenset({
 _FRAMELESS_COMMANDS = frozenset({mavlink.MAV_CMD_DO_CHANGE_SPEED,
                                  mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH})
 SUPPORTED_COMMANDS = _POSITIONAL_COMMANDS | _FRAMELESS_COMMANDS
+
+# A duplicate of the last item that arrives sooner than about a round trip after our
+# request crossed it on the wire; later, it means the request was lost.
+_MIN_DUPLICATE_GAP_S = 0.0005
 
 Send = Callable[[mavlink.MAVLink_message, tuple], None]
 """``send(message, address)``: put one message on the wire to a partner's address."""
@@ -110,6 +115,7 @@ class MissionServer:
         self._clock = clock
         self._transfer: _Transfer | None = None
         self._last_upload: tuple[tuple[int, int], int, float] | None = None
+        self._srtt = 0.005
         self.mission: list[MissionItem] = []
         self.current = 0
         self.system_id = 0
@@ -178,6 +184,10 @@ class MissionServer:
     def _on_count(self, msg, partner, address) -> None:
         if self._refuse_if_busy(partner, address, msg.mission_type):
             return
+        t = self._transfer
+        if t is not None and t.kind == "upload" and t.count == msg.count:
+            self._request(t, self._clock())  # the COUNT again: our request was lost
+            return
         self._transfer = None
         if msg.mission_type != MISSION:
             self._ack(partner, address, mavlink.MAV_MISSION_UNSUPPORTED, msg.mission_type)
@@ -202,7 +212,13 @@ class MissionServer:
                 self._ack(partner, address, mavlink.MAV_MISSION_ACCEPTED)
             return
         if msg.seq < len(t.items):
-            return  # a duplicate of an item already stored
+            # A duplicate. The last item again means our next request was lost: ask
+            # again now rather than at the timeout (not if we only just asked).
+            now = self._clock()
+            gap = max(_MIN_DUPLICATE_GAP_S, 0.75 * self._srtt)
+            if msg.seq == len(t.items) - 1 and now - t.last_request >= gap:
+                self._request(t, now)
+            return
         if msg.seq != len(t.items) or msg.mission_type != MISSION:
             self._transfer = None
             self._ack(partner, address, mavlink.MAV_MISSION_INVALID_SEQUENCE)
@@ -217,6 +233,7 @@ class MissionServer:
             self._ack(partner, address, result)
             return
         now = self._clock()
+        self._srtt += 0.125 * (now - t.last_request - self._srtt)  # request-to-item time
         t.items.append(item)
         t.last_activity = now
         if len(t.items) < t.count:

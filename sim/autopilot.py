@@ -115,6 +115,8 @@ class SimulatedAutopilot:
         Battery percentage used per sim second while armed.
     max_items
         Largest mission accepted.
+    item_timeout_s
+        Wall seconds before a lost mission item is requested again.
     transfer_timeout_s
         Wall seconds without progress after which a mission transfer is abandoned.
     on_position
@@ -139,6 +141,7 @@ class SimulatedAutopilot:
         descent_rate_m_s: float = 1.5,
         battery_drain_pct_per_s: float = 0.05,
         max_items: int = 1000,
+        item_timeout_s: float = 0.25,
         transfer_timeout_s: float = 5.0,
         on_position: PositionHook | None = None,
         tick_hz: float = 20.0,
@@ -175,6 +178,7 @@ class SimulatedAutopilot:
         }
         self._due: dict[str, float] = {name: 0.0 for name in self._intervals}
         self._server = MissionServer(self._send_to, max_items=max_items,
+                                     item_timeout_s=item_timeout_s,
                                      transfer_timeout_s=transfer_timeout_s,
                                      on_change=self._on_mission_change)
         self._server.system_id, self._server.component_id = system_id, self.component_id
@@ -377,9 +381,8 @@ class SimulatedAutopilot:
                     self.component_id, 0):
                 self._on_command(msg, address)
         elif kind == "TIMESYNC" and msg.tc1 == 0:
-            self._send_to(mavlink.MAVLink_timesync_message(
-                time.monotonic_ns(), msg.ts1, msg.get_srcSystem(), msg.get_srcComponent()),
-                address)
+            self._send_to(mavlink.MAVLink_timesync_message(time.monotonic_ns(), msg.ts1),
+                          address)
 
     def _on_command(self, msg: mavlink.MAVLink_message, address: tuple) -> None:
         if msg.get_type() == "COMMAND_INT":

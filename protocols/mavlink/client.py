@@ -9,8 +9,9 @@ transfers to many vehicles proceed side by side; the caller gets a
 
 Timeouts and retries follow the MAVLink mission protocol: 1.5 s per step and 5
 retries (MISSION_COUNT, MISSION_REQUEST_LIST, MISSION_CLEAR_ALL, the wait for the next
-request or the final MISSION_ACK), and 250 ms between re-requests of a missing item
-in a download, with the same 7.5 s of patience per item. A repeated request is always
+request or the final MISSION_ACK), 250 ms between re-requests of a missing item in a
+download; with :class:`LinkTiming` ``adaptive`` a lost message is re-sent sooner, after
+a timeout learnt from the link's round-trip time. A repeated request is always
 answered again. A refusal (a MISSION_ACK other than ACCEPTED) becomes a
 :class:`MissionAckError` naming the MAV_MISSION_RESULT; running out of retries a
 :class:`MavlinkTimeoutError` (a :class:`TimeoutError`).
@@ -51,6 +52,10 @@ from .items import MissionItem
 MISSION = mavlink.MAV_MISSION_TYPE_MISSION
 GCS_SYSTEM_ID = 255
 GCS_COMPONENT_ID = mavlink.MAV_COMP_ID_MISSIONPLANNER
+
+# Growth of the adaptive retransmission timeout per re-send without progress: gentler
+# than TCP's doubling, since on these links loss, not congestion, is the usual cause.
+_BACKOFF = 1.5
 
 # PX4 custom mode AUTO.MISSION (main 4, sub 4) and ArduCopter AUTO (3).
 _PX4_AUTO, _PX4_AUTO_MISSION, _APM_AUTO = 4, 4, 3
@@ -164,23 +169,64 @@ class MissionProgress:
 
 @dataclass(frozen=True)
 class LinkTiming:
-    """Timeouts and retries of one ground station (seconds)."""
+    """Timeouts and retries of one ground station (seconds).
+
+    ``timeout_s`` and ``retries`` are the mission protocol's: a step is given up after
+    ``retries`` re-sends ``timeout_s`` apart, that is ``(retries + 1) * timeout_s``
+    without progress. ``item_timeout_s`` is the interval between re-requests of a
+    missing item in a download.
+
+    With ``adaptive`` (the default) a lost message is re-sent sooner, after a
+    retransmission timeout learnt from the round-trip times seen on the link
+    (RFC 6298: smoothed RTT + 4 deviations, at least ``min_rto_s``, growing 1.5 times
+    on each re-send without progress, never more than the fixed interval); the patience
+    before giving up is the same. ``adaptive=False`` re-sends at the fixed intervals.
+    """
 
     timeout_s: float = 1.5
     item_timeout_s: float = 0.25
     retries: int = 5
+    adaptive: bool = True
+    min_rto_s: float = 0.002
 
     @property
-    def item_retries(self) -> int:
-        """Re-requests of one item: the patience of ``retries`` steps of ``timeout_s``."""
-        return self.retries * max(1, math.ceil(self.timeout_s / self.item_timeout_s))
+    def patience_s(self) -> float:
+        """Seconds without progress after which a step is given up."""
+        return (self.retries + 1) * self.timeout_s
+
+
+class _RttEstimator:
+    """Smoothed round-trip time of one link, after RFC 6298."""
+
+    def __init__(self) -> None:
+        self.srtt: float | None = None
+        self.rttvar = 0.0
+
+    def sample(self, rtt_s: float) -> None:
+        if not 0.0 <= rtt_s < 10.0:
+            return
+        if self.srtt is None:
+            self.srtt, self.rttvar = rtt_s, rtt_s / 2
+        else:
+            self.rttvar = 0.75 * self.rttvar + 0.25 * abs(self.srtt - rtt_s)
+            self.srtt = 0.875 * self.srtt + 0.125 * rtt_s
+
+    def rto(self, floor_s: float) -> float | None:
+        """The retransmission timeout, or None before any sample."""
+        if self.srtt is None:
+            return None
+        return max(floor_s, self.srtt + 4 * self.rttvar)
 
 
 # -- protocol state machines (run in the I/O thread) --------------------------------------
 
 
 class _Operation:
-    """One exchange with one vehicle; ``deadline`` is when :meth:`on_timeout` is due."""
+    """One exchange with one vehicle; ``deadline`` is when :meth:`on_timeout` is due.
+
+    A step re-sends its last message when the deadline passes and gives up once it
+    has made no progress for ``timing.patience_s``.
+    """
 
     channel = "mission"
 
@@ -189,7 +235,9 @@ class _Operation:
         self.timing = vehicle.station.timing
         self.future: Future = Future()
         self.deadline = math.inf
-        self.attempts = 0
+        self.sends = 0
+        self.progress_at = 0.0
+        self.sent_at = 0.0
 
     @property
     def done(self) -> bool:
@@ -220,11 +268,31 @@ class _Operation:
         self._send(mavlink.MAVLink_mission_ack_message(v.system_id, v.component_id, result,
                                                        MISSION))
 
+    def _progress(self, now: float) -> None:
+        """A step completed: the next send is a first one and patience starts over."""
+        if self.sends == 1:  # Karn: only a message sent once gives a clean RTT sample
+            self.vehicle._rtt.sample(now - self.sent_at)
+        self.sends = 0
+        self.progress_at = now
+
+    def _sent(self, now: float, interval_s: float) -> None:
+        """A step's message went out; arm the timer for its re-send."""
+        self.sends += 1
+        self.sent_at = now
+        if self.timing.adaptive:
+            rto = self.vehicle._rtt.rto(self.timing.min_rto_s)
+            if rto is not None:
+                interval_s = min(interval_s, rto * _BACKOFF ** (self.sends - 1))
+        self.deadline = min(now + interval_s, self.progress_at + self.timing.patience_s)
+
+    def _gave_up(self, now: float) -> bool:
+        return now >= self.progress_at + self.timing.patience_s - 1e-9
+
     def _timeout(self, what: str) -> None:
         v = self.vehicle
         self.fail(MavlinkTimeoutError(
             f"vehicle {v.system_id} at {v.address[0]}:{v.address[1]} {what} "
-            f"({self.attempts} tries, {self.timing.timeout_s:g} s apart)"))
+            f"(gave up after {self.timing.patience_s:g} s, {self.sends} tries)"))
 
 
 class _Upload(_Operation):
@@ -235,19 +303,20 @@ class _Upload(_Operation):
         self.highest_sent = -1
 
     def start(self, now: float) -> None:
-        self._send_count()
-        self.attempts = 1
-        self.deadline = now + self.timing.timeout_s
+        self.progress_at = now
+        self._send_count(now)
 
-    def _send_count(self) -> None:
+    def _send_count(self, now: float) -> None:
         v = self.vehicle
         self._send(mavlink.MAVLink_mission_count_message(v.system_id, v.component_id,
                                                          len(self.items), MISSION))
+        self._sent(now, self.timing.timeout_s)
 
-    def _send_item(self, seq: int) -> None:
+    def _send_item(self, seq: int, now: float) -> None:
         v = self.vehicle
         self._send(self.items[seq].to_message(seq, v.system_id, v.component_id,
                                                current=seq == 0))
+        self._sent(now, self.timing.timeout_s)
 
     def on_message(self, msg: MAVLinkMessage, now: float) -> None:
         kind = msg.get_type()
@@ -260,21 +329,28 @@ class _Upload(_Operation):
                     f"vehicle {self.vehicle.system_id} requested item {msg.seq} of a "
                     f"{len(self.items)}-item mission"))
                 return
-            self._send_item(msg.seq)
-            self.last_sent = msg.seq
-            self.highest_sent = max(self.highest_sent, msg.seq)
-            self.attempts = 1
-            self.deadline = now + self.timing.timeout_s
+            if self.last_sent is None or msg.seq > self.last_sent:
+                self._progress(now)
+                self.last_sent = msg.seq
+                self.highest_sent = max(self.highest_sent, msg.seq)
+                self._send_item(msg.seq, now)
+            elif msg.seq == self.last_sent:
+                self._send_item(msg.seq, now)  # a repeated request is answered again
+            else:  # a stale request: answered, but it does not move the transfer back
+                v = self.vehicle
+                self._send(self.items[msg.seq].to_message(msg.seq, v.system_id,
+                                                          v.component_id))
         elif kind == "MISSION_ACK":
             if msg.type != mavlink.MAV_MISSION_ACCEPTED:
                 self.fail(MissionAckError(self.vehicle.system_id, "upload", msg.type))
             elif self.highest_sent == len(self.items) - 1:
+                self._progress(now)
                 self.vehicle._new_mission(len(self.items))
                 self.finish()
             # else: an ACCEPTED left over from an earlier transfer; not ours.
 
     def on_timeout(self, now: float) -> None:
-        if self.attempts > self.timing.retries:
+        if self._gave_up(now):
             self._ack(mavlink.MAV_MISSION_OPERATION_CANCELLED)
             if self.last_sent is None:
                 self._timeout("did not answer MISSION_COUNT")
@@ -282,13 +358,10 @@ class _Upload(_Operation):
                 self._timeout("sent no MISSION_ACK after the last item")
             else:
                 self._timeout(f"stopped requesting items after item {self.last_sent}")
-            return
-        self.attempts += 1
-        if self.last_sent is None:
-            self._send_count()
+        elif self.last_sent is None:
+            self._send_count(now)
         else:
-            self._send_item(self.last_sent)
-        self.deadline = now + self.timing.timeout_s
+            self._send_item(self.last_sent, now)
 
 
 class _Download(_Operation):
@@ -298,20 +371,20 @@ class _Download(_Operation):
         self.items: list[MissionItem] = []
 
     def start(self, now: float) -> None:
-        self._send_request_list()
-        self.attempts = 1
-        self.deadline = now + self.timing.timeout_s
+        self.progress_at = now
+        self._send_request_list(now)
 
-    def _send_request_list(self) -> None:
+    def _send_request_list(self, now: float) -> None:
         v = self.vehicle
         self._send(mavlink.MAVLink_mission_request_list_message(v.system_id, v.component_id,
                                                                 MISSION))
+        self._sent(now, self.timing.timeout_s)
 
     def _request(self, now: float) -> None:
         v = self.vehicle
         self._send(mavlink.MAVLink_mission_request_int_message(
             v.system_id, v.component_id, len(self.items), MISSION))
-        self.deadline = now + self.timing.item_timeout_s
+        self._sent(now, self.timing.item_timeout_s)
 
     def _complete(self) -> None:
         self._ack(mavlink.MAV_MISSION_ACCEPTED)
@@ -324,8 +397,8 @@ class _Download(_Operation):
             return
         if kind == "MISSION_COUNT":
             if self.count is None:
+                self._progress(now)
                 self.count = msg.count
-                self.attempts = 1
                 if self.count == 0:
                     self._complete()
                 else:
@@ -333,8 +406,8 @@ class _Download(_Operation):
         elif kind in ("MISSION_ITEM_INT", "MISSION_ITEM"):
             if self.count is None or msg.seq != len(self.items):
                 return  # a duplicate answer to a repeated request
+            self._progress(now)
             self.items.append(MissionItem.from_message(msg))
-            self.attempts = 1
             if len(self.items) == self.count:
                 self._complete()
             else:
@@ -343,50 +416,45 @@ class _Download(_Operation):
             self.fail(MissionAckError(self.vehicle.system_id, "download", msg.type))
 
     def on_timeout(self, now: float) -> None:
-        if self.count is None:
-            if self.attempts > self.timing.retries:
+        if self._gave_up(now):
+            if self.count is None:
                 self._timeout("did not answer MISSION_REQUEST_LIST")
-                return
-            self.attempts += 1
-            self._send_request_list()
-            self.deadline = now + self.timing.timeout_s
-            return
-        if self.attempts > self.timing.item_retries:
-            self._ack(mavlink.MAV_MISSION_OPERATION_CANCELLED)
-            self._timeout(f"did not send mission item {len(self.items)} of {self.count}")
-            return
-        self.attempts += 1
-        self._request(now)
+            else:
+                self._ack(mavlink.MAV_MISSION_OPERATION_CANCELLED)
+                self._timeout(f"did not send mission item {len(self.items)} of {self.count}")
+        elif self.count is None:
+            self._send_request_list(now)
+        else:
+            self._request(now)
 
 
 class _Clear(_Operation):
     def start(self, now: float) -> None:
-        self._send_clear()
-        self.attempts = 1
-        self.deadline = now + self.timing.timeout_s
+        self.progress_at = now
+        self._send_clear(now)
 
-    def _send_clear(self) -> None:
+    def _send_clear(self, now: float) -> None:
         v = self.vehicle
         self._send(mavlink.MAVLink_mission_clear_all_message(v.system_id, v.component_id,
                                                              MISSION))
+        self._sent(now, self.timing.timeout_s)
 
     def on_message(self, msg: MAVLinkMessage, now: float) -> None:
         if msg.get_type() != "MISSION_ACK" or msg.mission_type not in (
                 MISSION, mavlink.MAV_MISSION_TYPE_ALL):
             return
         if msg.type == mavlink.MAV_MISSION_ACCEPTED:
+            self._progress(now)
             self.vehicle._new_mission(0)
             self.finish()
         else:
             self.fail(MissionAckError(self.vehicle.system_id, "clear", msg.type))
 
     def on_timeout(self, now: float) -> None:
-        if self.attempts > self.timing.retries:
+        if self._gave_up(now):
             self._timeout("did not answer MISSION_CLEAR_ALL")
-            return
-        self.attempts += 1
-        self._send_clear()
-        self.deadline = now + self.timing.timeout_s
+        else:
+            self._send_clear(now)
 
 
 class _SetCurrent(_Operation):
@@ -395,29 +463,30 @@ class _SetCurrent(_Operation):
         self.seq = seq
 
     def start(self, now: float) -> None:
-        self._send_set()
-        self.attempts = 1
-        self.deadline = now + self.timing.timeout_s
+        self.progress_at = now
+        self._send_set(now)
 
-    def _send_set(self) -> None:
+    def _send_set(self, now: float) -> None:
         v = self.vehicle
         self._send(mavlink.MAVLink_mission_set_current_message(v.system_id, v.component_id,
                                                                self.seq))
+        self._sent(now, self.timing.timeout_s)
 
     def on_message(self, msg: MAVLinkMessage, now: float) -> None:
         if msg.get_type() == "MISSION_CURRENT" and msg.seq == self.seq:
+            self.vehicle._reached = min(self.vehicle._reached, self.seq - 1)
             self.finish()
 
     def on_timeout(self, now: float) -> None:
-        if self.attempts > self.timing.retries:
+        if self._gave_up(now):
             self._timeout(f"did not confirm mission item {self.seq} as current")
-            return
-        self.attempts += 1
-        self._send_set()
-        self.deadline = now + self.timing.timeout_s
+        else:
+            self._send_set(now)
 
 
 class _Command(_Operation):
+    """COMMAND_LONG with the command protocol's fixed timeout (no adaptive re-sends)."""
+
     channel = "command"
 
     def __init__(self, vehicle: Vehicle, command: int, params: Sequence[float]) -> None:
@@ -426,19 +495,21 @@ class _Command(_Operation):
         self.params = [float(p) for p in params] + [0.0] * (7 - len(params))
 
     def start(self, now: float) -> None:
-        self._send_command(0)
-        self.attempts = 1
-        self.deadline = now + self.timing.timeout_s
+        self.progress_at = now
+        self._send_command(now)
 
-    def _send_command(self, confirmation: int) -> None:
+    def _send_command(self, now: float) -> None:
         v = self.vehicle
         self._send(mavlink.MAVLink_command_long_message(
-            v.system_id, v.component_id, self.command, confirmation, *self.params))
+            v.system_id, v.component_id, self.command, self.sends, *self.params))
+        self.sends += 1
+        self.deadline = now + self.timing.timeout_s
 
     def on_message(self, msg: MAVLinkMessage, now: float) -> None:
         if msg.get_type() != "COMMAND_ACK" or msg.command != self.command:
             return
         if msg.result == mavlink.MAV_RESULT_IN_PROGRESS:
+            self.progress_at = now
             self.deadline = now + self.timing.timeout_s
         elif msg.result == mavlink.MAV_RESULT_ACCEPTED:
             self.finish(msg.result)
@@ -446,13 +517,11 @@ class _Command(_Operation):
             self.fail(CommandError(self.vehicle.system_id, self.command, msg.result))
 
     def on_timeout(self, now: float) -> None:
-        if self.attempts > self.timing.retries:
+        if self._gave_up(now):
             entry = mavlink.enums["MAV_CMD"].get(self.command)
             self._timeout(f"did not acknowledge {entry.name if entry else self.command}")
-            return
-        self._send_command(self.attempts)
-        self.attempts += 1
-        self.deadline = now + self.timing.timeout_s
+        else:
+            self._send_command(now)
 
 
 # -- vehicles and the ground station ------------------------------------------------------
@@ -484,6 +553,7 @@ class Vehicle:
         self._landed_state = mavlink.MAV_LANDED_STATE_UNDEFINED
         self._home: tuple[float, float, float] | None = None
         self._mission_total = -1
+        self._rtt = _RttEstimator()
         self._queues: dict[str, deque[_Operation]] = {"mission": deque(), "command": deque()}
         self._active: dict[str, _Operation | None] = {"mission": None, "command": None}
         self._listeners: list[Callable[[MAVLinkMessage], None]] = []
@@ -521,6 +591,11 @@ class Vehicle:
     def landed_state(self) -> int:
         """MAV_LANDED_STATE from EXTENDED_SYS_STATE."""
         return self._landed_state
+
+    @property
+    def rtt_s(self) -> float | None:
+        """Smoothed round-trip time to the vehicle, seconds, once measured."""
+        return self._rtt.srtt
 
     @property
     def home(self) -> tuple[float, float, float] | None:
@@ -659,6 +734,8 @@ class Vehicle:
             self._landed_state = msg.landed_state
         elif kind == "HOME_POSITION":
             self._home = (msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0)
+        elif kind == "TIMESYNC" and msg.tc1 != 0:
+            self._rtt.sample((time.monotonic_ns() - msg.ts1) / 1e9)
         for op in self._active.values():
             if op is not None:
                 op.on_message(msg, now)
@@ -831,8 +908,11 @@ class GroundStation:
         if now >= self._next_heartbeat:
             beat = mavlink.MAVLink_heartbeat_message(
                 mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, mavlink.MAV_STATE_ACTIVE, 3)
+            # TIMESYNC doubles as a round-trip probe for the retransmission timeout.
+            probe = mavlink.MAVLink_timesync_message(0, time.monotonic_ns())
             for v in vehicles:
                 self._send(beat, v.address)
+                self._send(probe, v.address)
             self._next_heartbeat = now + 1.0
         for v in vehicles:
             for channel, op in v._active.items():

@@ -148,18 +148,25 @@ class MissionItem:
         )
 
     @classmethod
+    def from_wire(cls, *, command: int, frame: int, param1: float, param2: float,
+                  param3: float, param4: float, x: int, y: int, z: float,
+                  autocontinue: int | bool) -> MissionItem:
+        """The item with MISSION_ITEM_INT's fields (x, y as sent: degrees * 1e7 if global)."""
+        return cls(command=command, frame=frame, param1=param1, param2=param2, param3=param3,
+                   param4=param4, latitude_deg=_from_xy(frame, int(x)),
+                   longitude_deg=_from_xy(frame, int(y)), altitude_m=z,
+                   autocontinue=bool(autocontinue))
+
+    @classmethod
     def from_message(cls, msg: mavlink.MAVLink_message) -> MissionItem:
         """The item a MISSION_ITEM_INT (or legacy float MISSION_ITEM) message carries."""
         if msg.get_type() == "MISSION_ITEM_INT":
-            lat = _from_xy(msg.frame, int(msg.x))
-            lon = _from_xy(msg.frame, int(msg.y))
+            x, y = msg.x, msg.y
         else:
-            lat, lon = float(msg.x), float(msg.y)
-        return cls(
-            command=msg.command, frame=msg.frame, param1=msg.param1, param2=msg.param2,
-            param3=msg.param3, param4=msg.param4, latitude_deg=lat, longitude_deg=lon,
-            altitude_m=msg.z, autocontinue=bool(msg.autocontinue),
-        )
+            x, y = _to_xy(msg.frame, float(msg.x), float(msg.y))
+        return cls.from_wire(command=msg.command, frame=msg.frame, param1=msg.param1,
+                             param2=msg.param2, param3=msg.param3, param4=msg.param4,
+                             x=x, y=y, z=msg.z, autocontinue=msg.autocontinue)
 
 
 def _to_xy(frame: int, lat: float, lon: float) -> tuple[int, int]:

@@ -129,7 +129,7 @@ def test_vehicle_that_stops_requesting_is_a_timeout(fake_vehicle, ground):
     with pytest.raises(MavlinkTimeoutError, match="stopped requesting items after item 0"):
         drone.upload_mission(make_mission(4))
     resent = [m.seq for m in fake.received if m.get_type() == "MISSION_ITEM_INT"]
-    assert resent == [0, 0, 0]  # item 0 re-sent on each timeout
+    assert len(resent) >= 3 and set(resent) == {0}  # item 0 re-sent on each timeout
     last = [m for m in fake.received if m.get_type().startswith("MISSION")][-1]
     assert last.get_type() == "MISSION_ACK"  # and the transfer is cancelled
     assert last.type == mavlink.MAV_MISSION_OPERATION_CANCELLED
@@ -254,4 +254,4 @@ def test_vehicle_requiring_signing_ignores_other_uploads(gcs_key, autopilot, gro
 def test_link_timing_defaults_follow_the_spec():
     timing = LinkTiming()
     assert (timing.timeout_s, timing.item_timeout_s, timing.retries) == (1.5, 0.25, 5)
-    assert timing.item_retries == 30
+    assert timing.adaptive and timing.patience_s == 9.0
