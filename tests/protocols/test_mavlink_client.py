@@ -130,6 +130,10 @@ def test_vehicle_that_stops_requesting_is_a_timeout(fake_vehicle, ground):
         drone.upload_mission(make_mission(4))
     resent = [m.seq for m in fake.received if m.get_type() == "MISSION_ITEM_INT"]
     assert len(resent) >= 3 and set(resent) == {0}  # item 0 re-sent on each timeout
+    deadline = time.monotonic() + 1.0
+    while not any(m.get_type() == "MISSION_ACK" for m in fake.received):
+        assert time.monotonic() < deadline, "the transfer was not cancelled"
+        time.sleep(0.01)
     last = [m for m in fake.received if m.get_type().startswith("MISSION")][-1]
     assert last.get_type() == "MISSION_ACK"  # and the transfer is cancelled
     assert last.type == mavlink.MAV_MISSION_OPERATION_CANCELLED
