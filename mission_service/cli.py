@@ -19,6 +19,9 @@ COMMANDS: tuple[str, ...] = (
     "episode",
     "experiment",
     "demo",
+    "autopilot",
+    "mission",
+    "upload",
 )
 
 
