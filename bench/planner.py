@@ -62,7 +62,21 @@ def print_table(rows: list[dict], title: str) -> None:
         print("| " + " | ".join(cells) + " |")
 
 
+def eid_timings(repeats: int = 50) -> list[dict]:
+    """Wall milliseconds of each EID on a 100 x 100 map (mean of ``repeats``)."""
+    rng = np.random.default_rng(0)
+    v, density = rng.random((100, 100)), rng.random((100, 100))
+    rows = []
+    for method in ("baseline", "mask", "shannon"):
+        tic = time.perf_counter()
+        for _ in range(repeats):
+            compute_eid(method, v, density)
+        rows.append({"EID": method, "grid": "100x100", "ms": (time.perf_counter() - tic) / repeats * 1e3})
+    return rows
+
+
 def main() -> None:
+    print_table(eid_timings(), "Expected information, one evaluation")
     seeds = range(3)
     print_table([replan(5, 40, 5, seeds), replan(10, 100, 10, seeds)],
                 "One re-plan (median of 3 maps; metric on the unit square, K modes per axis)")

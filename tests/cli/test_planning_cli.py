@@ -112,3 +112,15 @@ def test_experiment_writes_summary_table_and_plots(tmp_path):
 def test_experiment_refuses_bad_team_sizes(tmp_path):
     done = cli("experiment", "--targets", "static", "--drones", "0,2", "--out", str(tmp_path))
     assert done.returncode != 0 and "team sizes" in done.stderr and "Traceback" not in done.stderr
+
+
+def test_demo_runs_every_method_and_writes_the_report(tmp_path):
+    done = cli("demo", "--drones", "2", "--tf", "10", "--seed", "4", "--out", str(tmp_path))
+    assert done.returncode == 0, done.stderr
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    methods = [e["method"] for e in summary["episodes"]]
+    assert methods == ["ergodic-baseline", "ergodic-mask", "ergodic-shannon", "lawnmower", "greedy"]
+    assert all(0 <= e["uncertainty_reduction_pct"] <= 100 for e in summary["episodes"])
+    assert (tmp_path / "episode.gif").stat().st_size > 0
+    assert sorted(p.name for p in (tmp_path / "missions").iterdir()) == ["drone_0.plan", "drone_1.plan"]
+    assert str(tmp_path) in done.stdout
