@@ -10,8 +10,8 @@ import pytest
 from conftest import FAST, HOME, make_mission
 
 from protocols.mavlink import (
-    CommandError, GroundStation, LinkTiming, MavlinkTimeoutError, MissionAckError, MissionEnd,
-    SwarmError, mission_path_local, trajectory_to_mission,
+    CommandError, LinkTiming, MavlinkTimeoutError, MissionAckError, MissionEnd, SwarmError,
+    local_to_geodetic, mission_path_local, trajectory_to_mission,
 )
 from protocols.mavlink._dialect import mavlink
 from sim.autopilot import Mode
@@ -171,7 +171,8 @@ def test_arm_start_fly_to_the_end_with_telemetry(autopilot, ground):
     path = np.c_[np.linspace(10, 150, 30), np.linspace(-20, 60, 30)]
     mission = trajectory_to_mission(path, HOME, altitude_m=25.0, speed_m_s=10.0)
     drone.upload_mission(mission)
-    battery0 = (drone.wait_until(lambda v: v.battery_pct is not None, 3.0), drone.battery_pct)[1]
+    drone.wait_until(lambda v: v.battery_pct is not None, 3.0, "SYS_STATUS")
+    battery0 = drone.battery_pct
     drone.arm()
     drone.wait_until(lambda v: v.armed, 3.0, "armed HEARTBEAT")
     drone.start_mission()
@@ -183,14 +184,9 @@ def test_arm_start_fly_to_the_end_with_telemetry(autopilot, ground):
                      and v.position.relative_altitude_m < 0.05, 3.0, "landed and disarmed")
     x, y, alt = drone.position.local(HOME)
     assert (x, y) == pytest.approx((10.0, -20.0), abs=0.5) and alt == pytest.approx(0.0, abs=0.1)
-    assert drone.home[:2] == pytest.approx(tuple(map(float, _launch_latlon(10.0, -20.0))), abs=1e-7)
+    lat, lon, _ = local_to_geodetic(10.0, -20.0, HOME)
+    assert drone.home[:2] == pytest.approx((float(lat), float(lon)), abs=1e-7)
     drone.wait_until(lambda v: v.battery_pct < battery0, 3.0, "battery drain")
-
-
-def _launch_latlon(x, y):
-    from protocols.mavlink import local_to_geodetic
-    lat, lon, _ = local_to_geodetic(x, y, HOME)
-    return lat, lon
 
 
 def test_replace_mission_in_flight(autopilot, ground):
@@ -248,7 +244,6 @@ def test_signed_link_works(autopilot, ground):
 @pytest.mark.parametrize("gcs_key", [None, bytes(32)], ids=["unsigned", "wrong-key"])
 def test_vehicle_requiring_signing_ignores_other_uploads(gcs_key, autopilot, ground):
     ap = autopilot(9, signing_key=KEY)
-    GroundStation(signing_key=KEY).close()
     drone = ground(signing_key=gcs_key, timing=FAST).add_vehicle(ap.address, 9)
     with pytest.raises(MavlinkTimeoutError):
         drone.upload_mission(make_mission(5))
