@@ -267,16 +267,19 @@ class SimulatedAutopilot:
 
     @property
     def armed(self) -> bool:
+        """Whether the motors are armed."""
         with self._lock:
             return self._armed
 
     @property
     def landed(self) -> bool:
+        """Whether the drone is on the ground."""
         with self._lock:
             return self._landed
 
     @property
     def mode(self) -> Mode:
+        """The current flight mode."""
         with self._lock:
             return self._mode
 
@@ -288,16 +291,19 @@ class SimulatedAutopilot:
 
     @property
     def current_item(self) -> int:
+        """Sequence number of the mission item being flown."""
         with self._lock:
             return self._server.current
 
     @property
     def mission_complete(self) -> bool:
+        """Whether the last mission item has been reached."""
         with self._lock:
             return self._mission_complete
 
     @property
     def battery_pct(self) -> float:
+        """Remaining battery, percent."""
         with self._lock:
             return self._battery
 

@@ -16,17 +16,15 @@ answered again. A refusal (a MISSION_ACK other than ACCEPTED) becomes a
 :class:`MissionAckError` naming the MAV_MISSION_RESULT; running out of retries a
 :class:`MavlinkTimeoutError` (a :class:`TimeoutError`).
 
-Example
--------
->>> from sim.autopilot import SimulatedAutopilot
->>> from protocols.mavlink import GroundStation, MissionItem, CMD_NAV_WAYPOINT
->>> items = [MissionItem(CMD_NAV_WAYPOINT, latitude_deg=38.0, longitude_deg=-122.0,
-...                      altitude_m=30.0)]
->>> with SimulatedAutopilot(7) as ap, GroundStation() as gcs:
-...     drone = gcs.connect(ap.address, 7)
-...     drone.upload_mission(items)
-...     drone.download_mission() == items
-True
+Example, with vehicles 1 and 2 listening on ports 14541 and 14542::
+
+    with GroundStation() as gcs:
+        drones = [gcs.connect(("127.0.0.1", 14540 + i), i) for i in (1, 2)]
+        gcs.upload_missions({1: mission_1, 2: mission_2})   # side by side
+        drones[0].arm()
+        drones[0].start_mission()
+        drones[0].wait_item_reached(len(mission_1) - 1, timeout_s=600)
+        x, y, alt = drones[0].position.local(home)
 """
 
 from __future__ import annotations
@@ -126,6 +124,7 @@ class Heartbeat:
 
     @property
     def armed(self) -> bool:
+        """The MAV_MODE_FLAG_SAFETY_ARMED bit."""
         return bool(self.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
 
     @property
@@ -570,6 +569,7 @@ class Vehicle:
 
     @property
     def armed(self) -> bool:
+        """Whether the last HEARTBEAT had the armed bit."""
         return self._heartbeat is not None and self._heartbeat.armed
 
     @property
@@ -603,7 +603,11 @@ class Vehicle:
         return self._home
 
     def add_listener(self, callback: Callable[[MAVLinkMessage], None]) -> None:
-        """Call ``callback(message)`` for every message of this vehicle (in the I/O thread)."""
+        """Call ``callback(message)`` for every message of this vehicle.
+
+        It runs in the I/O thread, so it must be quick and must not call the blocking
+        methods of the ground station.
+        """
         self._listeners.append(callback)
 
     def wait_until(self, predicate: Callable[[Vehicle], bool], timeout_s: float,
