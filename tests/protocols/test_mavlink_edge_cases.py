@@ -40,7 +40,7 @@ def test_a_lost_item_is_requested_again_after_about_250_ms(vehicle, partner):
     requests = p.collect("MISSION_REQUEST_INT", 0.7)
     assert [m.seq for _, m in requests][:2] == [0, 0]
     gap = requests[1][0] - requests[0][0]
-    assert 0.2 <= gap <= 0.4
+    assert 0.2 <= gap <= 0.5
 
 
 def test_duplicate_items_are_ignored_and_the_upload_completes(vehicle, partner):

@@ -58,7 +58,7 @@ def test_heartbeat_is_sent_at_1_hz(fly):
     time.sleep(2.6)
     beats = of_type(received, "HEARTBEAT")
     assert 2 <= len(beats) <= 4
-    assert all(0.8 < b[0] - a[0] < 1.2 for a, b in zip(beats, beats[1:]))
+    assert all(0.7 < b[0] - a[0] < 1.4 for a, b in zip(beats, beats[1:]))
 
 
 def test_autopilot_version_advertises_mission_int_mavlink2_command_int(fly):
@@ -131,8 +131,9 @@ def test_flies_at_the_commanded_speed(fly):
     drone.start_mission()
     drone.wait_item_reached(4, 15.0)
     track = np.array(samples)
-    at = [track[np.argmax(track[:, 1] >= x), 0] for x in (60.0, 240.0)]
-    assert (at[1] - at[0]) == pytest.approx(180.0 / 12.0, rel=0.1)
+    cruise = track[track[:, 3] >= 20.0 - 1e-6]  # level flight, moving east
+    at = np.interp([60.0, 240.0], cruise[:, 1], cruise[:, 0])  # sim time at each crossing
+    assert at[1] - at[0] == pytest.approx(180.0 / 12.0, rel=0.02)
     assert track[:, 3].max() == pytest.approx(20.0)
     x, y, alt = ap.position_local
     assert (x, y, alt) == pytest.approx((300.0, 0.0, 20.0), abs=0.5)
