@@ -80,6 +80,7 @@ def run_job(job: Job) -> list[dict]:
             "uncertainty_reduction_pct": result.uncertainty_reduction_pct,
             "iterations_to_converge": result.mean_iterations,
             "seconds": result.seconds,
+            "failed_replans": len(result.failed_replans),
         })
     return rows
 

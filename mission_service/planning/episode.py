@@ -10,7 +10,7 @@ from V and the current smoke, and all agents re-plan from where they are.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from tqdm import tqdm
@@ -19,7 +19,7 @@ from mission_service.planning.baselines import Lawnmower, greedy_plan
 from mission_service.planning.belief import UncertaintyMap, uncertainty_reduction_pct
 from mission_service.planning.eid import EID_CUTOFF, compute_eid, normalise
 from mission_service.planning.ergodic import Basis, metric_from_coefficients, unit_metric
-from mission_service.planning.optimizer import Plan, PlannerConfig, plan_ergodic, shift_plan
+from mission_service.planning.optimizer import Plan, PlannerConfig, PlanningError, plan_ergodic, shift_plan
 from sim.forecast import SmokeForecast
 from sim.sensor import Sensor
 from sim.world import Scenario, move_targets, target_positions
@@ -97,6 +97,8 @@ class EpisodeResult:
     seconds : wall seconds of the whole episode.
     snapshots : (step, V (ny, nx), smoke frame (ny, nx)) every ``snapshot_every`` steps,
         when asked for (for animations).
+    failed_replans : (step, reason) of re-plans the solver failed; the team then flew on
+        along the rest of its previous plan, as a real team would.
     """
 
     method: str
@@ -111,6 +113,7 @@ class EpisodeResult:
     replan_seconds: list[float]
     seconds: float
     snapshots: list[tuple[int, np.ndarray, np.ndarray]] = field(default_factory=list)
+    failed_replans: list[tuple[int, str]] = field(default_factory=list)
 
     @property
     def uncertainty_reduction_pct(self) -> float:
@@ -172,6 +175,7 @@ def run_episode(
     plans: list[np.ndarray] = []
     iterations: list[int] = []
     replan_seconds: list[float] = []
+    failures: list[tuple[int, str]] = []
     previous: Plan | None = None
     plan_start = 0
     route_step = 0  # lawnmower: how far along their routes (in steps) the agents are
@@ -189,9 +193,17 @@ def run_episode(
         tic = time.perf_counter()
         if config.method.startswith("ergodic-"):
             guess = None if previous is None else shift_plan(previous, t - plan_start, positions)
-            previous = plan_ergodic(phi, positions, extent, planner, initial_guess=guess)
-            current = previous.trajectories
-            iterations.append(previous.iterations)
+            try:
+                previous = plan_ergodic(phi, positions, extent, planner, initial_guess=guess)
+            except PlanningError as exc:
+                if guess is None:
+                    raise
+                failures.append((t, str(exc)))
+                previous = replace(previous, trajectories=guess)
+                current = guess
+            else:
+                current = previous.trajectories
+                iterations.append(previous.iterations)
         elif lawnmower is not None:
             # agents stop at the end of a plan shorter than t_u, so continue from where
             # they are on their routes, not from step t (which would make them jump)
@@ -241,4 +253,5 @@ def run_episode(
         replan_seconds=replan_seconds,
         seconds=time.perf_counter() - began,
         snapshots=snapshots,
+        failed_replans=failures,
     )

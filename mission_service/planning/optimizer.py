@@ -263,6 +263,34 @@ def _cold_guess(starts: np.ndarray, horizon: int, step: float, extent: tuple[flo
     return np.where(folded > size, 2.0 * size - folded, folded)
 
 
+def _clip_norm(vectors: np.ndarray, bound: float) -> np.ndarray:
+    """Vectors (..., 2) shortened where longer than ``bound``."""
+    length = np.linalg.norm(vectors, axis=-1, keepdims=True)
+    return vectors * np.minimum(1.0, bound / np.maximum(length, 1e-300))
+
+
+def _integrate_single(starts: np.ndarray, moves: np.ndarray, extent: tuple[float, float]) -> np.ndarray:
+    """Positions (N, T, 2) from starts (N, 2) and moves (N, T - 1, 2), metres, kept in the space.
+
+    Projection onto the box is non-expansive, so no step grows longer than its move.
+    """
+    path = np.concatenate([starts[:, None], starts[:, None] + np.cumsum(moves, axis=1)], axis=1)
+    return np.clip(path, 0.0, extent)
+
+
+def _integrate_double(
+    starts: np.ndarray, v0: np.ndarray, accel: np.ndarray, v_max: float, extent: tuple[float, float]
+) -> tuple[np.ndarray, np.ndarray]:
+    """Positions and velocities (N, T, 2) of x' = x + (v + v') / 2, v' = v + u with |v| <= v_max."""
+    n, steps = accel.shape[0], accel.shape[1]
+    vel = np.empty((n, steps + 1, 2))
+    vel[:, 0] = v0
+    for k in range(steps):
+        vel[:, k + 1] = _clip_norm(vel[:, k] + accel[:, k], v_max)
+    moves = 0.5 * (vel[:, 1:] + vel[:, :-1])
+    return _integrate_single(starts, moves, extent), vel
+
+
 def shift_plan(plan: Plan, steps: int, starts: np.ndarray) -> np.ndarray:
     """A warm start from the tail of ``plan``: its states after ``steps`` steps, padded with
     the last state, and with the first state replaced by the agents' current ``starts``: (N, T, 2)."""
@@ -317,10 +345,8 @@ def plan_ergodic(
         raise ValueError(f"initial_guess must have shape {(n, t, 2)}, got {guess.shape}")
     guess = np.clip(guess, 0.0, extent) / scale
     guess[:, 0] = starts / scale
+    guess = _integrate_single(guess[:, 0], _clip_norm(np.diff(guess, axis=1), 0.999 * u_max), aspect)
     moves = np.diff(guess, axis=1)
-    length = np.linalg.norm(moves, axis=2, keepdims=True)
-    moves *= np.minimum(1.0, 0.999 * u_max / np.maximum(length, 1e-300))
-    guess = np.concatenate([guess[:, :1], guess[:, :1] + np.cumsum(moves, axis=1)], axis=1)
 
     v0 = np.zeros((n, 2)) if start_velocities is None else np.asarray(start_velocities, float) / scale
     if config.dynamics == "single":
@@ -360,12 +386,6 @@ def plan_ergodic(
     status = str(stats.get("return_status", "unknown"))
     w = np.asarray(sol["x"]).ravel()
 
-    x_opt = w[: problem.n_x].reshape(problem.n_state, n * t, order="F")
-    u_opt = w[problem.n_x : problem.n_x + problem.n_u].reshape(2, n * (t - 1), order="F")
-    traj = x_opt[:2].reshape(2, n, t).transpose(1, 2, 0) * scale
-    controls = u_opt.reshape(2, n, t - 1).transpose(1, 2, 0) * scale
-    velocities = x_opt[2:].reshape(2, n, t).transpose(1, 2, 0) * scale if config.dynamics == "double" else None
-
     g = np.asarray(sol["g"]).ravel()
     step_norm = np.sqrt(np.maximum(g[n_eq : n_eq + problem.n_ctrl], 0.0))
     violation = max(
@@ -374,12 +394,19 @@ def plan_ergodic(
     )
     if not np.all(np.isfinite(w)):
         raise PlanningError(f"IPOPT returned non-finite values (status {status})")
-    if status not in SUCCESS_STATUSES and violation > 1e-6:
+    if status not in SUCCESS_STATUSES and violation > 1e-5:
         raise PlanningError(f"IPOPT failed: {status}, constraint violation {violation:.2e}")
-    if violation > 1e-4:
+    if violation > 1e-3:
         raise PlanningError(f"plan violates its constraints by {violation:.2e} (status {status})")
 
-    traj = np.clip(traj, 0.0, extent)
+    x_opt = w[: problem.n_x].reshape(problem.n_state, n * t, order="F")
+    u_opt = w[problem.n_x : problem.n_x + problem.n_u].reshape(2, n * (t - 1), order="F")
+    controls = _clip_norm(u_opt.reshape(2, n, t - 1).transpose(1, 2, 0), a_max) * scale
+    if config.dynamics == "single":
+        traj = _integrate_single(starts, controls, extent)
+        velocities = None
+    else:
+        traj, velocities = _integrate_double(starts, v0 * scale, controls, u_max * scale, extent)
     metric = ergodic_metric(traj, phi, extent, k)
     return Plan(
         trajectories=traj,

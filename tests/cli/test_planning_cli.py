@@ -101,7 +101,7 @@ def test_experiment_writes_summary_table_and_plots(tmp_path):
     assert len(rows) == 2 * 5
     assert {r["map"] for r in rows} == {0, 1} and {r["drones"] for r in rows} == {2}
     for r in rows:
-        assert set(r) == {"map", "drones", "method", "uncertainty_reduction_pct", "iterations_to_converge", "seconds"}
+        assert set(r) == {"map", "drones", "method", "uncertainty_reduction_pct", "iterations_to_converge", "seconds", "failed_replans"}
         assert (r["iterations_to_converge"] is None) == (not r["method"].startswith("ergodic-"))
     table = (tmp_path / "table.md").read_text()
     assert "235.0" in table and "ergodic more reduction vs lawnmower" in table
