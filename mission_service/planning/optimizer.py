@@ -146,10 +146,6 @@ class Plan:
 @dataclass(frozen=True)
 class _Problem:
     solver: ca.Function
-    n_agents: int
-    horizon: int
-    n_modes: int
-    dynamics: str
     n_state: int
     n_x: int
     n_u: int
@@ -227,7 +223,7 @@ def _build(n_agents: int, horizon: int, n_modes: int, dynamics: str, aspect: tup
         opts["ipopt.hessian_approximation"] = "limited-memory"
     solver = ca.nlpsol("ergodic", "ipopt", nlp, opts)
     return _Problem(
-        solver=solver, n_agents=n, horizon=t, n_modes=k, dynamics=dynamics, n_state=n_state,
+        solver=solver, n_state=n_state,
         n_x=n_state * n * t, n_u=2 * n * (t - 1), n_dyn=int(dyn_g.numel()), n_ctrl=n * (t - 1),
         n_coeffs=k * k if lifted else 0,
     )
