@@ -1,0 +1,1 @@
+"""Service-wide configuration: the settings class read from the environment."""
