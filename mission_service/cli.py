@@ -19,6 +19,7 @@ COMMANDS: tuple[str, ...] = (
     "episode",
     "experiment",
     "demo",
+    "serve",
     "autopilot",
     "mission",
     "upload",

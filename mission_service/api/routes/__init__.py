@@ -1,0 +1,16 @@
+"""One router per resource; :data:`ROUTERS` is what the app factory includes, in order."""
+
+from fastapi import APIRouter
+
+from mission_service.api.routes import eids, forecasts, health, maps, missions, plans, scenarios, vehicles
+
+ROUTERS: tuple[APIRouter, ...] = (
+    health.router,
+    scenarios.router,
+    maps.router,
+    forecasts.router,
+    eids.router,
+    plans.router,
+    missions.router,
+    vehicles.router,
+)

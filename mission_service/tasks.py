@@ -1,0 +1,69 @@
+"""The jobs that run in the worker processes (:mod:`mission_service.jobs`).
+
+Each takes a payload of numpy arrays and plain values and a ``report`` callback, calls
+the planning library or the simulator, and returns its result ready to store: a plan as
+JSON-ready lists and numbers, a forecast as arrays.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+
+from mission_service.jobs import Report
+from mission_service.planning.eid import compute_eid, normalise
+from mission_service.planning.optimizer import PlannerConfig, plan_ergodic
+from sim.world import Scenario, scenario_smoke
+
+PRELOAD = ("mission_service.tasks",)
+"""Modules a worker imports before it is ready (the planner and simulator with them)."""
+
+
+def solve_plan(payload: dict[str, Any], report: Report) -> dict[str, Any]:
+    """EID, then ergodic plan; returns the :class:`~mission_service.schemas.PlanResult` fields.
+
+    Payload: ``v`` (ny, nx) the uncertainty map, ``density`` (ny, nx) or None (clear air),
+    ``frame_time_s``, ``method``, ``starts`` (N, 2) metres, ``extent`` (Lx, Ly) metres and
+    ``config``, the :class:`~mission_service.planning.optimizer.PlannerConfig` fields.
+    """
+    report({"stage": "eid"})
+    began = time.perf_counter()
+    phi = normalise(compute_eid(payload["method"], payload["v"], payload["density"]))
+    eid_seconds = time.perf_counter() - began
+    report({"stage": "solving"})
+    extent = tuple(payload["extent"])
+    plan = plan_ergodic(phi, payload["starts"], extent, PlannerConfig(**payload["config"]))
+    numbers = {"ergodic_metric": plan.ergodic_metric, "ergodic_metric_unit": plan.ergodic_metric_unit, "cost": plan.cost}
+    bad = [name for name, value in numbers.items() if not math.isfinite(value)]
+    if bad:
+        raise ValueError(f"the solver returned non-finite {', '.join(bad)}")
+    return {
+        "trajectories": np.asarray(plan.trajectories, dtype=float).tolist(),
+        "extent": [float(extent[0]), float(extent[1])],
+        **{name: float(value) for name, value in numbers.items()},
+        "iterations": int(plan.iterations),
+        "solver_seconds": float(plan.seconds),
+        "solver_status": plan.status,
+        "eid_seconds": eid_seconds,
+        "frame_time_s": payload["frame_time_s"],
+    }
+
+
+def simulate_smoke(payload: dict[str, Any], report: Report) -> dict[str, Any]:
+    """The scenario's smoke on its map grid at mission times (sim.world.scenario_smoke).
+
+    Payload: ``scenario`` (:class:`sim.world.Scenario`), ``times`` (T,) seconds, ``grid``
+    solver cells a side, ``spin_up_s``, ``seed`` (None: the scenario's). Returns
+    ``density`` (T, ny, nx), ``times`` (T,) and ``extent``.
+    """
+    scenario: Scenario = payload["scenario"]
+    if payload["seed"] is not None:
+        scenario = replace(scenario, seed=payload["seed"])
+    report({"stage": "simulating"})
+    forecast = scenario_smoke(scenario, np.asarray(payload["times"], dtype=float),
+                              grid=payload["grid"], spin_up=payload["spin_up_s"])
+    return {"density": forecast.density, "times": forecast.times, "extent": forecast.extent}
