@@ -23,6 +23,7 @@ COMMANDS: tuple[str, ...] = (
     "autopilot",
     "mission",
     "upload",
+    "swarm",
 )
 
 

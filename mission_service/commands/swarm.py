@@ -1,0 +1,102 @@
+"""``mission-service swarm``: simulated drones and the world, over MAVLink and Zenoh."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+import threading
+
+from protocols.zenoh.session import parse_endpoint
+from sim.drone import parse_home
+from sim.swarm import DEFAULT_HOME, Swarm, SwarmConfig, seeded_truth
+
+from ._common import positive_int
+
+
+def _ids(text: str) -> tuple[int, ...]:
+    try:
+        return tuple(int(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated drone ids, got {text!r}") from None
+
+
+def _endpoint(text: str) -> str:
+    try:
+        return parse_endpoint(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _positive(text: str) -> float:
+    value = float(text)
+    if not value > 0:
+        raise ValueError(text)
+    return value
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
+    """Register the ``swarm`` subcommand."""
+    parser = subparsers.add_parser(
+        "swarm",
+        help="start simulated drones (MAVLink autopilots publishing over Zenoh) and the world",
+        description=(
+            "Start N simulated autopilots, each in its own process (drone i on UDP "
+            "127.0.0.1:P+i, system id i+1), and the world (the true smoke, simulated ahead, and "
+            "the true targets). Each drone publishes what its camera sees on "
+            "wildfire/<scenario>/drone/<i>/observation. Runs until SIGINT or SIGTERM, which "
+            "stop every child process. Prints one JSON line with the pids and addresses."
+        ),
+    )
+    parser.add_argument("--drones", type=positive_int, default=5, metavar="N", help="team size (default 5)")
+    parser.add_argument("--scenario", default="default", metavar="NAME", help="scenario name in the Zenoh keys")
+    parser.add_argument("--seed", type=int, default=0, metavar="S", help="scenario seed (default 0)")
+    parser.add_argument("--zenoh", type=_endpoint, default="tcp/127.0.0.1:7447", metavar="ENDPOINT",
+                        help="Zenoh hub to connect to, or to listen on with --listen (default tcp/127.0.0.1:7447)")
+    parser.add_argument("--listen", action="store_true", help="the world listens on --zenoh as a router")
+    parser.add_argument("--mavlink-base-port", type=int, default=14540, metavar="P",
+                        help="drone i's autopilot listens on UDP P+i (default 14540)")
+    parser.add_argument("--mavlink-host", default="127.0.0.1", metavar="HOST",
+                        help="address the autopilots bind (default 127.0.0.1)")
+    parser.add_argument("--speedup", type=_positive, default=1.0, metavar="X", help="sim seconds per wall second")
+    parser.add_argument("--moving", action="store_true", help="targets move (target-moved events)")
+    parser.add_argument("--duration", type=_positive, default=600.0, metavar="S",
+                        help="sim seconds of smoke simulated ahead (held after; default 600)")
+    parser.add_argument("--home", type=parse_home, default=DEFAULT_HOME, metavar="LAT,LON,ALT",
+                        help="home point of the local frame")
+    parser.add_argument("--ids", type=_ids, default=None, metavar="I,J,...",
+                        help="run only these drones of the team here (the rest run on other hosts)")
+    parser.add_argument("--no-world", dest="world", action="store_false",
+                        help="do not run the world here (another host does)")
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    config = SwarmConfig(
+        scenario=args.scenario, endpoint=args.zenoh, listen=args.listen,
+        mavlink_base_port=args.mavlink_base_port, mavlink_host=args.mavlink_host,
+        speedup=args.speedup, home=args.home, drone_ids=args.ids, world=args.world,
+    )
+    truth = seeded_truth(args.seed, args.drones, moving=args.moving, duration_s=args.duration)
+    swarm = Swarm(truth, config)
+    try:
+        swarm.start()
+        print(json.dumps({
+            "scenario": config.scenario, "zenoh": config.endpoint, "listen": config.listen,
+            "world_pid": swarm.pids.get("world"),
+            "drones": [{"id": i, "system_id": swarm.system_id(i), "pid": swarm.drone_pid(i),
+                        "mavlink": "udp:{}:{}".format(*swarm.mavlink_address(i))} for i in swarm.drone_ids],
+        }), flush=True)
+        reported: set[str] = set()
+        while not stop.wait(0.5):
+            for name, code in swarm.exited().items():
+                if name not in reported:
+                    print(f"mission-service swarm: {name} exited with status {code}", file=sys.stderr)
+                    reported.add(name)
+    finally:
+        swarm.stop()
+    return 0
