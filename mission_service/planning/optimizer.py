@@ -13,7 +13,8 @@ The problem is posed in normalised coordinates z = x / L, L = max(Lx, Ly), so th
   about N T K^2 = 25,000 IPOPT's sparse factorisation of them dominates (about 70 ms an
   iteration at N = 10, T = 100, K = 10 here); there a limited-memory (L-BFGS) Hessian on
   the unlifted metric keeps the KKT system banded and is 3 to 4 times faster at an equal
-  or lower metric (``hessian="auto"`` picks).
+  or lower metric. Past K = 6 the same holds (5 agents, T = 40, K = 10: 0.7 s against
+  8.6 s, metric 10 % higher); ``hessian="auto"`` picks.
 - The solver is built once per problem structure (team size, horizon, modes, dynamics,
   aspect ratio) from SX expressions and cached; each re-plan passes the new coefficients,
   starts and bounds as numbers.
@@ -39,6 +40,8 @@ Hessian = Literal["auto", "exact", "limited-memory"]
 
 EXACT_HESSIAN_LIMIT = 25_000
 """Largest N T K^2 for which ``hessian="auto"`` uses the exact, lifted formulation."""
+EXACT_HESSIAN_MODES = 6
+"""Largest K for which ``hessian="auto"`` uses the exact, lifted formulation."""
 
 SUCCESS_STATUSES = frozenset({"Solve_Succeeded", "Solved_To_Acceptable_Level"})
 
@@ -63,7 +66,7 @@ class PlannerConfig:
     max_iter : IPOPT iteration limit.
     tol : IPOPT convergence tolerance.
     hessian : "exact" (lifted coefficients), "limited-memory" (L-BFGS, unlifted) or
-        "auto" (exact up to N T K^2 = 25,000).
+        "auto" (exact up to K = 6 and N T K^2 = 25,000).
     """
 
     horizon: int = 40
@@ -94,7 +97,8 @@ class PlannerConfig:
     def exact_hessian(self, n_agents: int) -> bool:
         """Whether a team of ``n_agents`` is solved with the exact, lifted formulation."""
         if self.hessian == "auto":
-            return n_agents * self.horizon * self.n_modes**2 <= EXACT_HESSIAN_LIMIT
+            return (self.n_modes <= EXACT_HESSIAN_MODES
+                    and n_agents * self.horizon * self.n_modes**2 <= EXACT_HESSIAN_LIMIT)
         return self.hessian == "exact"
 
     def step_bound(self, extent: tuple[float, float]) -> float:
