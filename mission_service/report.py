@@ -69,7 +69,7 @@ def run_and_report(
             missions = out / "missions"
             missions.mkdir(exist_ok=True)
             for i, items in enumerate(plan_to_missions(result.positions, home)):
-                write_mission_file(missions / f"drone_{i}.plan", items, home)
+                write_mission_file(missions / f"drone_{i + 1:02d}.plan", items, home)
             if gif:
                 steps, maps, frames = zip(*result.snapshots)
                 animate_episode(out / "episode.gif", result.positions, maps, frames, scenario.extent, every=steps[1] - steps[0])

@@ -86,7 +86,7 @@ def test_episode_writes_pictures_and_summary(tmp_path):
     assert done.returncode == 0, done.stderr
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["episodes"][0]["method"] == "greedy" and summary["episodes"][0]["replans"] == 3
-    for name in ("initial.png", "final_greedy.png", "uncertainty.png", "episode.gif", "smoke.npz", "plan.json", "missions/drone_1.plan"):
+    for name in ("initial.png", "final_greedy.png", "uncertainty.png", "episode.gif", "smoke.npz", "plan.json", "missions/drone_02.plan"):
         assert (tmp_path / name).stat().st_size > 0, name
     assert (tmp_path / "episode.gif").read_bytes()[:6] == b"GIF89a"
 
@@ -122,5 +122,5 @@ def test_demo_runs_every_method_and_writes_the_report(tmp_path):
     assert methods == ["ergodic-baseline", "ergodic-mask", "ergodic-shannon", "lawnmower", "greedy"]
     assert all(0 <= e["uncertainty_reduction_pct"] <= 100 for e in summary["episodes"])
     assert (tmp_path / "episode.gif").stat().st_size > 0
-    assert sorted(p.name for p in (tmp_path / "missions").iterdir()) == ["drone_0.plan", "drone_1.plan"]
+    assert sorted(p.name for p in (tmp_path / "missions").iterdir()) == ["drone_01.plan", "drone_02.plan"]
     assert str(tmp_path) in done.stdout
