@@ -40,7 +40,7 @@ import queue
 import threading
 import time
 from collections import deque
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, fields, replace
 
 import zenoh
@@ -93,8 +93,8 @@ class IngestStats:
     duplicates: int = 0
     out_of_order: int = 0
     missing: int = 0
-    """Sequence numbers skipped by observations and target events (lost on the way, or
-    sent before this ingest subscribed only if a sender's first message is not seq 0)."""
+    """Sequence numbers of observations and target events skipped within a sender's boot,
+    after the first of its messages seen here (so never what it sent before we subscribed)."""
 
 
 @dataclass(frozen=True)
@@ -104,7 +104,9 @@ class DroneState:
     drone_id: int
     alive: bool
     joined_at: float | None = None
+    """``time.monotonic()`` of the last join."""
     lost_at: float | None = None
+    """``time.monotonic()`` when its token went, while it is lost."""
     observations: int = 0
     last_observation: Observation | None = None
     telemetry: Telemetry | None = None
@@ -124,7 +126,7 @@ class _Sequence:
         if boot > self.boot:  # the sender restarted
             self.boot, self.last = boot, seq
             self.skipped.clear()
-            return "ok", seq
+            return "ok", 0
         if seq > self.last:
             gap = seq - self.last - 1
             if 0 < gap <= _MAX_REMEMBERED_GAP:
@@ -145,7 +147,7 @@ class ObservationIngest:
     drone_ids : the drones expected, if known; messages from others are malformed.
     """
 
-    def __init__(self, session: zenoh.Session, scenario: str, *, drone_ids: range | set[int] | None = None) -> None:
+    def __init__(self, session: zenoh.Session, scenario: str, *, drone_ids: Iterable[int] | None = None) -> None:
         self.scenario = keys.check_scenario(scenario)
         self._session = session
         self._owns_session = False
@@ -165,9 +167,9 @@ class ObservationIngest:
         self._stop = threading.Event()
 
     @classmethod
-    def listen(cls, endpoint: str, scenario: str, **options) -> ObservationIngest:
+    def listen(cls, endpoint: str, scenario: str, *, drone_ids: Iterable[int] | None = None) -> ObservationIngest:
         """An ingest on its own hub session listening on ``endpoint`` (closed with it)."""
-        ingest = cls(open_hub(endpoint), scenario, **options)
+        ingest = cls(open_hub(endpoint), scenario, drone_ids=drone_ids)
         ingest._owns_session = True
         return ingest
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import zenoh
 
@@ -45,7 +45,7 @@ class _Link:
             self._publishers[key] = publisher
         return publisher
 
-    def _put(self, key: str, qos: dict, build) -> Message:
+    def _put(self, key: str, qos: dict, build: Callable[[int], Message]) -> Message:
         with self._lock:
             if self._closed:
                 raise RuntimeError("link closed")

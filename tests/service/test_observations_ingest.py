@@ -20,7 +20,7 @@ import zenoh
 
 from mission_service.observations import DroneJoined, DroneLost, ObservationIngest
 from protocols.zenoh import keys
-from protocols.zenoh.messages import Observation, TargetMoved, Telemetry, encode
+from protocols.zenoh.messages import Observation, Telemetry, encode
 from protocols.zenoh.publishers import WorldLink
 from protocols.zenoh.session import free_tcp_endpoint, open_client
 
