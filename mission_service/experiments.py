@@ -45,6 +45,31 @@ PAPER = {
 }
 
 
+READING = """## Where we disagree with the paper, and our reading of why
+
+- Uncertainty reduction. Our drones clear a cell fully when they see it through clear air
+  (V <- (1 - m w) V with m w up to 1 at the footprint's centre), so visiting each clear peak
+  once already captures most of the information; the paper's drones, with the figures it
+  reports, must have gained information more slowly. Absolute reductions, and so the ratios
+  between methods, depend strongly on that sensor model, which the paper does not give.
+- Shannon vs mask. With the occlusion convention (see ``shannon_eid``) the Shannon EID is a
+  softer smoke mask; it beats the mask EID only slightly. The literal formula puts most of
+  the EID under the smoke and does much worse than both (25.5 % against 47.4 % for the mask
+  on our tuning maps).
+- Iterations. Our iteration counts are IPOPT's (interior point, exact or L-BFGS Hessian);
+  the paper counted gradient steps of its own solver. The Shannon EID is more concentrated
+  than V, which makes IPOPT's problem slightly harder, not easier.
+- Greedy. Our greedy flies straight to the highest-EID cells and claims a footprint around
+  each, which, with a sensor that clears a cell in one look, is a strong strategy. With K = 5
+  modes the ergodic planner cannot resolve peaks of FWHM 10 m on a 100 m map (the finest
+  mode has a 40 m wavelength); with ``--modes 10`` it beat greedy by 14 % on our static run.
+- Moving targets. With the authors' rule (a move chance every step, each with probability
+  0.5) every peak resets about every other step, so no method keeps any reduction on the
+  peaks and all end within noise of each other; run with ``--move-every 20`` to see the
+  methods separate.
+"""
+
+
 @dataclass(frozen=True)
 class Job:
     """One map of the experiment: its index, team size, seed and target kind."""
@@ -191,12 +216,25 @@ def markdown_table(summary: dict) -> str:
         "",
         "## Relative differences (means over all maps and team sizes)",
         "",
-        "| comparison | ours % | paper % |",
-        "|---|---:|---:|",
+        "| comparison | ours % | paper % | agreement |",
+        "|---|---:|---:|---|",
     ]
     for key, value in ours.items():
-        lines.append(f"| {key.replace('_', ' ')} | {value:.1f} | {PAPER[targets][key]:.1f} |")
-    return "\n".join(lines) + "\n"
+        paper = PAPER[targets][key]
+        lines.append(f"| {key.replace('_', ' ')} | {value:.1f} | {paper:.1f} | {_agreement(value, paper)} |")
+    failed = sum(r.get("failed_replans", 0) for r in rows)
+    lines += ["", f"Failed re-plans (the team flew on along its previous plan): {failed}.", "", READING]
+    return "\n".join(lines)
+
+
+def _agreement(ours: float, paper: float) -> str:
+    """'agrees' when the sign matches and the size is within a factor of 2, else why not."""
+    if not np.isfinite(ours):
+        return "not measured"
+    if np.sign(ours) != np.sign(paper):
+        return "disagrees: opposite sign"
+    ratio = abs(ours) / abs(paper)
+    return "agrees" if 0.5 <= ratio <= 2.0 else f"disagrees: {ratio:.2f} x the paper's"
 
 
 def write_report(summary: dict, out: Path, *, notes: str = "") -> list[Path]:
