@@ -3,6 +3,7 @@
 from fastapi import APIRouter
 
 from mission_service.api.routes import eids, forecasts, health, maps, missions, plans, scenarios, vehicles
+from mission_service.dashboard import router as dashboard_router
 
 ROUTERS: tuple[APIRouter, ...] = (
     health.router,
@@ -13,4 +14,5 @@ ROUTERS: tuple[APIRouter, ...] = (
     plans.router,
     missions.router,
     vehicles.router,
+    dashboard_router,
 )
