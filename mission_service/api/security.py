@@ -18,7 +18,10 @@ from starlette.datastructures import Headers
 from starlette.exceptions import HTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-OPEN_PATHS = frozenset({"/healthz", "/readyz", "/openapi.json", "/docs", "/docs/oauth2-redirect", "/redoc"})
+OPEN_PATHS = frozenset({"/healthz", "/readyz", "/openapi.json", "/docs", "/docs/oauth2-redirect", "/redoc", "/"})
+OPEN_PREFIXES = ("/static/",)
+"""With ``OPEN_PATHS``: open even when reads are protected (health, the API docs, the dashboard's
+page and files, which hold no data; the page sends the token on its own requests)."""
 READ_METHODS = frozenset({"GET", "HEAD", "OPTIONS"})
 SCHEME = "bearerAuth"
 UNAUTHORIZED = "missing or wrong bearer token"
@@ -26,7 +29,7 @@ UNAUTHORIZED = "missing or wrong bearer token"
 
 def requires_token(method: str, path: str, *, protect_reads: bool) -> bool:
     """Whether a request needs the token: every change of state, and reads when protected."""
-    if path in OPEN_PATHS:
+    if path in OPEN_PATHS or path.startswith(OPEN_PREFIXES):
         return False
     return method.upper() not in READ_METHODS or protect_reads
 
