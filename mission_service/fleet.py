@@ -19,10 +19,39 @@ from protocols.mavlink import GroundStation, Heartbeat, Home, LinkTiming, Missio
 CONNECTED_WITHIN_S = 3.0
 """A vehicle whose last heartbeat is younger than this is connected."""
 
-_PX4_MAIN = {1: "MANUAL", 2: "ALTCTL", 3: "POSCTL", 4: "AUTO", 5: "ACRO", 6: "OFFBOARD", 7: "STABILIZED", 8: "RATTITUDE"}
-_PX4_AUTO = {1: "READY", 2: "TAKEOFF", 3: "LOITER", 4: "MISSION", 5: "RTL", 6: "LAND", 8: "FOLLOW_TARGET", 9: "PRECLAND"}
-_COPTER = {0: "STABILIZE", 1: "ACRO", 2: "ALT_HOLD", 3: "AUTO", 4: "GUIDED", 5: "LOITER", 6: "RTL", 7: "CIRCLE",
-           9: "LAND", 16: "POSHOLD", 17: "BRAKE"}
+_PX4_MAIN = {
+    1: "MANUAL",
+    2: "ALTCTL",
+    3: "POSCTL",
+    4: "AUTO",
+    5: "ACRO",
+    6: "OFFBOARD",
+    7: "STABILIZED",
+    8: "RATTITUDE",
+}
+_PX4_AUTO = {
+    1: "READY",
+    2: "TAKEOFF",
+    3: "LOITER",
+    4: "MISSION",
+    5: "RTL",
+    6: "LAND",
+    8: "FOLLOW_TARGET",
+    9: "PRECLAND",
+}
+_COPTER = {
+    0: "STABILIZE",
+    1: "ACRO",
+    2: "ALT_HOLD",
+    3: "AUTO",
+    4: "GUIDED",
+    5: "LOITER",
+    6: "RTL",
+    7: "CIRCLE",
+    9: "LAND",
+    16: "POSHOLD",
+    17: "BRAKE",
+}
 
 
 def mode_name(heartbeat: Heartbeat) -> str:
@@ -112,8 +141,13 @@ class Fleet:
             x = y = None
             if home is not None:
                 x, y, _ = position.local(home)
-            where = {"latitude_deg": position.latitude_deg, "longitude_deg": position.longitude_deg,
-                     "relative_altitude_m": position.relative_altitude_m, "x_m": x, "y_m": y}
+            where = {
+                "latitude_deg": position.latitude_deg,
+                "longitude_deg": position.longitude_deg,
+                "relative_altitude_m": position.relative_altitude_m,
+                "x_m": x,
+                "y_m": y,
+            }
         return {
             "connected": age is not None and age < CONNECTED_WITHIN_S,
             "heartbeat_age_s": age,
@@ -121,8 +155,12 @@ class Fleet:
             "mode": None if heartbeat is None else mode_name(heartbeat),
             "position": where,
             "battery_pct": vehicle.battery_pct,
-            "mission": {"current": progress.current, "total": progress.total,
-                        "last_reached": progress.last_reached, "state": progress.state},
+            "mission": {
+                "current": progress.current,
+                "total": progress.total,
+                "last_reached": progress.last_reached,
+                "state": progress.state,
+            },
         }
 
     def upload(self, missions: Mapping[int, Sequence[MissionItem]], timeout_s: float) -> dict[int, UploadOutcome]:

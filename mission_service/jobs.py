@@ -176,12 +176,12 @@ class WorkerPool:
                 w.process.join(timeout=5.0)
             w.conn.close()
             if w.job is not None:
-                self._fail(w.job, PoolClosed("the service stopped while the job ran"))
+                self._fail(w.job, PoolClosed("interrupted: the service stopped while the job ran"))
                 w.job = None
         with self._lock:
             pending, self._queue = list(self._queue), deque()
         for job in pending:
-            self._fail(job, PoolClosed("the service stopped before the job ran"))
+            self._fail(job, PoolClosed("interrupted: the service stopped before the job ran"))
         self._wake_r.close()
         self._wake_w.close()
 
@@ -189,8 +189,9 @@ class WorkerPool:
 
     def _spawn(self) -> _Worker:
         parent, child = self._ctx.Pipe(duplex=True)
-        process = self._ctx.Process(target=_worker_main, args=(child, self._nice, self._preload),
-                                    name="mission-worker", daemon=True)
+        process = self._ctx.Process(
+            target=_worker_main, args=(child, self._nice, self._preload), name="mission-worker", daemon=True
+        )
         process.start()
         child.close()
         return _Worker(process, parent)

@@ -17,16 +17,16 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 
 from mission_service.core.config import is_loopback
 
-MAX_GRID_SIDE = 512
+MAX_GRID_SIDE = 256
 MIN_GRID_SIDE = 8
 MAX_DRONES = 20
 MAX_HORIZON = 200
 MAX_MODES = 12
 MAX_ITER = 3000
-MAX_TARGETS = 64
+MAX_TARGETS = 32
 MAX_FIRES = 16
 MAX_FRAMES = 1000
-MAX_OBSERVATIONS = 10_000
+MAX_OBSERVATIONS = 2000
 MAX_SMOKE_GRID = 128
 MAX_EXTENT_M = 100_000.0
 
@@ -36,7 +36,11 @@ JobStatus = Literal["queued", "running", "succeeded", "failed"]
 Metres = Annotated[float, Field(ge=-MAX_EXTENT_M, le=MAX_EXTENT_M)]
 Length = Annotated[float, Field(gt=0, le=MAX_EXTENT_M)]
 Side = Annotated[int, Field(ge=MIN_GRID_SIDE, le=MAX_GRID_SIDE)]
-Point = tuple[Metres, Metres]
+Point = Annotated[list[Metres], Field(min_length=2, max_length=2, description="(x, y) metres")]
+Shape = Annotated[list[Side], Field(min_length=2, max_length=2, description="[ny, nx] cells")]
+Extent = Annotated[list[Length], Field(min_length=2, max_length=2, description="(Lx, Ly) metres")]
+Pair = Annotated[list[float], Field(min_length=2, max_length=2)]
+IntPair = Annotated[list[int], Field(min_length=2, max_length=2)]
 
 
 class Model(BaseModel):
@@ -68,7 +72,7 @@ DEFAULT_HOME = Home(latitude_deg=38.2912, longitude_deg=-122.4568, altitude_m=35
 class Grid(Model):
     """A grid (ny, nx): ``values`` flat, row-major, indexed [y, x]."""
 
-    shape: tuple[Side, Side] = Field(description="[ny, nx] cells")
+    shape: Shape
     values: list[float] = Field(max_length=MAX_GRID_SIDE * MAX_GRID_SIDE)
 
     @model_validator(mode="after")
@@ -127,24 +131,36 @@ class ScenarioCreate(Model):
     """An exploration space with its targets (or an uncertainty grid), fires and drones."""
 
     name: str = Field(default="", max_length=200)
-    extent: tuple[Length, Length] = Field(description="(Lx, Ly) metres")
-    shape: tuple[Side, Side] = Field(description="[ny, nx] cells of the map grid")
+    extent: Extent
+    shape: Shape
     home: Home = DEFAULT_HOME
     targets: list[Target] = Field(default_factory=list, max_length=MAX_TARGETS)
     uncertainty: UncertaintyGrid | None = Field(
-        default=None, description="background uncertainty grid of the scenario's shape (default: uniform `background`)")
+        default=None, description="background uncertainty grid of the scenario's shape (default: uniform `background`)"
+    )
     background: float = Field(default=0.005, ge=0, le=1e6, description="uniform background uncertainty without a grid")
     fires: list[Fire] = Field(default_factory=list, max_length=MAX_FIRES)
     starts: list[Point] = Field(min_length=1, max_length=MAX_DRONES, description="drone start positions (x, y), metres")
     sensor: Sensor = Sensor()
 
-    model_config = ConfigDict(json_schema_extra={"examples": [{
-        "name": "ridge", "extent": [100.0, 100.0], "shape": [50, 50],
-        "home": {"latitude_deg": 38.2912, "longitude_deg": -122.4568, "altitude_m": 35.0},
-        "targets": [{"x": 30.0, "y": 60.0, "peak": 1.0, "sigma": 4.0}, {"x": 70.0, "y": 40.0, "peak": 0.7, "sigma": 4.0, "moving": True}],
-        "fires": [{"x": 50.0, "y": 15.0, "radius": 6.0}],
-        "starts": [[5.0, 5.0], [95.0, 5.0]],
-    }]})
+    model_config = ConfigDict(
+        json_schema_extra={
+            "examples": [
+                {
+                    "name": "ridge",
+                    "extent": [100.0, 100.0],
+                    "shape": [50, 50],
+                    "home": {"latitude_deg": 38.2912, "longitude_deg": -122.4568, "altitude_m": 35.0},
+                    "targets": [
+                        {"x": 30.0, "y": 60.0, "peak": 1.0, "sigma": 4.0},
+                        {"x": 70.0, "y": 40.0, "peak": 0.7, "sigma": 4.0, "moving": True},
+                    ],
+                    "fires": [{"x": 50.0, "y": 15.0, "radius": 6.0}],
+                    "starts": [[5.0, 5.0], [95.0, 5.0]],
+                }
+            ]
+        }
+    )
 
     @model_validator(mode="after")
     def _inside_space(self) -> ScenarioCreate:
@@ -155,7 +171,9 @@ class ScenarioCreate(Model):
         for i, (x, y) in enumerate(self.starts):
             _check_inside(f"starts[{i}]", x, y, self.extent)
         if self.uncertainty is not None and tuple(self.uncertainty.shape) != tuple(self.shape):
-            raise ValueError(f"uncertainty: shape {list(self.uncertainty.shape)} differs from the scenario's {list(self.shape)}")
+            raise ValueError(
+                f"uncertainty: shape {list(self.uncertainty.shape)} differs from the scenario's {list(self.shape)}"
+            )
         return self
 
 
@@ -175,6 +193,12 @@ class ScenarioGenerate(Model):
 
     model_config = ConfigDict(json_schema_extra={"examples": [{"seed": 7, "n_drones": 5}]})
 
+    @model_validator(mode="after")
+    def _bounded_space(self) -> ScenarioGenerate:
+        if self.side * self.cell_size_m > MAX_EXTENT_M:
+            raise ValueError(f"cell_size_m: side x cell_size_m must be at most {MAX_EXTENT_M:g} m")
+        return self
+
 
 class ScenarioPublic(Model):
     """A stored scenario."""
@@ -182,13 +206,13 @@ class ScenarioPublic(Model):
     id: uuid.UUID
     name: str
     created_at: datetime
-    extent: tuple[float, float]
-    shape: tuple[int, int]
-    cell_size: tuple[float, float] = Field(description="(dx, dy) metres")
+    extent: Pair
+    shape: IntPair
+    cell_size: Pair = Field(description="(dx, dy) metres")
     home: Home
     targets: list[Target]
     fires: list[Fire]
-    starts: list[tuple[float, float]]
+    starts: list[Pair]
     sensor: Sensor
     seed: int | None
     n_drones: int
@@ -214,8 +238,13 @@ class ObservationBatch(Model):
 
     observations: list[Observation] = Field(min_length=1, max_length=MAX_OBSERVATIONS)
 
-    model_config = ConfigDict(json_schema_extra={"examples": [{"observations": [
-        {"x": 30.0, "y": 60.0, "visibility": 1.0}, {"x": 31.0, "y": 60.0, "visibility": 0.4}]}]})
+    model_config = ConfigDict(
+        json_schema_extra={
+            "examples": [
+                {"observations": [{"x": 30.0, "y": 60.0, "visibility": 1.0}, {"x": 31.0, "y": 60.0, "visibility": 0.4}]}
+            ]
+        }
+    )
 
 
 class MapSummary(Model):
@@ -224,8 +253,8 @@ class MapSummary(Model):
     scenario_id: uuid.UUID
     version: int = Field(description="increases with every change")
     updated_at: datetime
-    shape: tuple[int, int]
-    extent: tuple[float, float]
+    shape: IntPair
+    extent: Pair
     total: float = Field(description="sum of V over the grid")
     initial_total: float
     reduction_pct: float = Field(description="(1 - total / initial_total) x 100")
@@ -269,8 +298,8 @@ class ForecastPublic(Model):
     updated_at: datetime
     error: str | None = None
     n_frames: int
-    shape: tuple[int, int] | None
-    extent: tuple[float, float]
+    shape: IntPair | None
+    extent: Pair
     times: list[float] = Field(description="frame times, seconds")
 
 
@@ -281,8 +310,8 @@ class FramePublic(Model):
     t: float = Field(description="requested time, seconds")
     time_s: float = Field(description="the frame's time, seconds")
     index: int
-    shape: tuple[int, int]
-    extent: tuple[float, float]
+    shape: IntPair
+    extent: Pair
     max: float
     values: list[float]
 
@@ -299,8 +328,8 @@ class EIDPublic(Model):
     frame_time_s: float | None = Field(description="time of the smoke frame used; null: no forecast (clear air)")
     normalised: bool
     map_version: int
-    shape: tuple[int, int]
-    extent: tuple[float, float]
+    shape: IntPair
+    extent: Pair
     total: float
     max: float
     values: list[float]
@@ -327,24 +356,35 @@ class PlanCreate(Model):
     eid: EIDName = "shannon"
     t: float = Field(default=0.0, ge=0, le=1e6, description="time of the smoke frame and map, seconds")
     starts: list[Point] | None = Field(
-        default=None, min_length=1, max_length=MAX_DRONES, description="current positions (x, y); default: the scenario's starts")
+        default=None,
+        min_length=1,
+        max_length=MAX_DRONES,
+        description="current positions (x, y); default: the scenario's starts",
+    )
     horizon: int = Field(default=40, ge=2, le=MAX_HORIZON, description="states per drone, the start included")
     modes: int = Field(default=5, ge=1, le=MAX_MODES, description="Fourier modes per axis")
-    max_step_m: float | None = Field(default=None, gt=0, le=MAX_EXTENT_M, description="metres per step; default a tenth of the shorter side")
+    max_step_m: float | None = Field(
+        default=None, gt=0, le=MAX_EXTENT_M, description="metres per step; default a tenth of the shorter side"
+    )
     dynamics: Literal["single", "double"] = "single"
     control_weight: float = Field(default=1e-4, ge=0, le=1e3)
     max_iter: int = Field(default=500, ge=1, le=MAX_ITER)
     mission: MissionOptions = MissionOptions()
 
-    model_config = ConfigDict(json_schema_extra={"examples": [{
-        "scenario_id": "3f2b8c1e-0000-4000-8000-000000000000", "eid": "shannon", "horizon": 40, "modes": 5}]})
+    model_config = ConfigDict(
+        json_schema_extra={
+            "examples": [
+                {"scenario_id": "3f2b8c1e-0000-4000-8000-000000000000", "eid": "shannon", "horizon": 40, "modes": 5}
+            ]
+        }
+    )
 
 
 class PlanResult(Model):
     """A solved plan: trajectories and how the solver did."""
 
-    trajectories: list[list[tuple[float, float]]] = Field(description="(N, T, 2) positions, metres")
-    extent: tuple[float, float]
+    trajectories: list[list[Pair]] = Field(description="(N, T, 2) positions, metres")
+    extent: Pair
     ergodic_metric: float = Field(description="metric against the EID, 1 / m^2")
     ergodic_metric_unit: float = Field(description="the same on the unit square (scale free)")
     cost: float
@@ -496,9 +536,13 @@ class VehicleCreate(Model):
     address: str = Field(max_length=64, description="udp:127.0.0.1:PORT, where the autopilot listens")
     name: str = Field(default="", max_length=100)
     scenario_id: uuid.UUID | None = Field(default=None, description="the scenario whose drone it flies")
-    drone: int | None = Field(default=None, ge=0, lt=MAX_DRONES, description="index of the drone in that scenario's team")
+    drone: int | None = Field(
+        default=None, ge=0, lt=MAX_DRONES, description="index of the drone in that scenario's team"
+    )
 
-    model_config = ConfigDict(json_schema_extra={"examples": [{"system_id": 1, "address": "udp:127.0.0.1:14540", "name": "alpha"}]})
+    model_config = ConfigDict(
+        json_schema_extra={"examples": [{"system_id": 1, "address": "udp:127.0.0.1:14540", "name": "alpha"}]}
+    )
 
     @field_validator("address")
     @classmethod

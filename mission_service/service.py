@@ -4,8 +4,9 @@
 plan event fan-out, and wraps the planning library's science in stored, validated
 operations. The ones a closed loop needs:
 
-- :meth:`MissionService.uncertainty_map` and :meth:`MissionService.apply_observations`:
-  read the belief V, apply a batch of measurements V <- prod (1 - m w) V atomically.
+- :meth:`MissionService.uncertainty_map`, :meth:`MissionService.apply_observations` and
+  :meth:`MissionService.reset_peaks`: read the belief V, apply a batch of measurements
+  V <- prod (1 - m w) V atomically, redraw the peaks of targets that moved.
 - :meth:`MissionService.eid`: the EID of any method at time t on the current V and the
   forecast frame of that time.
 - :meth:`MissionService.plan_from`: plan from given positions at time t and wait for
@@ -23,7 +24,7 @@ import io
 import time
 import uuid
 import zipfile
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -39,7 +40,16 @@ from mission_service.planning.belief import UncertaintyMap
 from mission_service.planning.eid import compute_eid, normalise
 from mission_service.planning.optimizer import PlannerConfig
 from mission_service.storage import (
-    MAP_LAYERS, MAP_PEAKS, NOISE_FLOOR, ForecastRow, MapRow, PlanRow, ScenarioRow, Session, Storage, VehicleRow,
+    MAP_LAYERS,
+    MAP_PEAKS,
+    NOISE_FLOOR,
+    ForecastRow,
+    MapRow,
+    PlanRow,
+    ScenarioRow,
+    Session,
+    Storage,
+    VehicleRow,
     frame_key,
 )
 from mission_service.tasks import PRELOAD, simulate_smoke, solve_plan
@@ -95,18 +105,28 @@ def nearest_frame(times: Sequence[float], t: float) -> int:
 def mission_item_dict(seq: int, item: MissionItem) -> dict:
     """A mission item as :class:`~mission_service.schemas.MissionItemPublic` fields."""
     return {
-        "seq": seq, "command": item.command, "frame": item.frame,
+        "seq": seq,
+        "command": item.command,
+        "frame": item.frame,
         **{f"param{i + 1}": schemas.finite_or_none(p) for i, p in enumerate(item.params)},
-        "latitude_deg": item.latitude_deg, "longitude_deg": item.longitude_deg,
-        "altitude_m": item.altitude_m, "autocontinue": item.autocontinue,
+        "latitude_deg": item.latitude_deg,
+        "longitude_deg": item.longitude_deg,
+        "altitude_m": item.altitude_m,
+        "autocontinue": item.autocontinue,
     }
 
 
 def plan_event(plan: PlanRow) -> dict:
     """The :class:`~mission_service.schemas.PlanEvent` fields of a plan's current state."""
     result = plan.result or {}
-    return {"plan_id": plan.id, "status": plan.status, "stage": plan.stage, "error": plan.error,
-            "ergodic_metric_unit": result.get("ergodic_metric_unit"), "iterations": result.get("iterations")}
+    return {
+        "plan_id": plan.id,
+        "status": plan.status,
+        "stage": plan.stage,
+        "error": plan.error,
+        "ergodic_metric_unit": result.get("ergodic_metric_unit"),
+        "iterations": result.get("iterations"),
+    }
 
 
 class PlanEvents:
@@ -220,18 +240,38 @@ class MissionService:
         """Store a random scenario drawn by :func:`sim.world.generate_scenario`."""
         try:
             world = generate_scenario(
-                body.seed, n_drones=body.n_drones, shape=(body.side, body.side), cell_size=body.cell_size_m,
-                n_targets=body.n_targets, moving=body.moving, n_fires=body.n_fires)
+                body.seed,
+                n_drones=body.n_drones,
+                shape=(body.side, body.side),
+                cell_size=body.cell_size_m,
+                n_targets=body.n_targets,
+                moving=body.moving,
+                n_fires=body.n_fires,
+            )
         except ValueError as exc:
             raise InputError(("body", "side"), str(exc)) from None
         spec = {
-            "name": body.name, "extent": list(world.extent), "shape": list(world.shape),
+            "name": body.name,
+            "extent": list(world.extent),
+            "shape": list(world.shape),
             "home": body.home.model_dump(mode="json"),
-            "targets": [{"x": t.position[0], "y": t.position[1], "peak": t.peak, "sigma": t.sigma, "moving": t.moving}
-                        for t in world.targets],
-            "fires": [{"x": f.position[0], "y": f.position[1], "radius": f.radius, "smoke_rate": f.smoke_rate,
-                       "heat_rate": f.heat_rate} for f in world.fires],
-            "starts": world.starts.tolist(), "sensor": body.sensor.model_dump(mode="json"), "seed": body.seed,
+            "targets": [
+                {"x": t.position[0], "y": t.position[1], "peak": t.peak, "sigma": t.sigma, "moving": t.moving}
+                for t in world.targets
+            ],
+            "fires": [
+                {
+                    "x": f.position[0],
+                    "y": f.position[1],
+                    "radius": f.radius,
+                    "smoke_rate": f.smoke_rate,
+                    "heat_rate": f.heat_rate,
+                }
+                for f in world.fires
+            ],
+            "starts": world.starts.tolist(),
+            "sensor": body.sensor.model_dump(mode="json"),
+            "seed": body.seed,
         }
         return self._store_scenario(spec, world.noise_floor, UncertaintyMap.from_scenario(world))
 
@@ -243,10 +283,13 @@ class MissionService:
                 extent=(float(spec["extent"][0]), float(spec["extent"][1])),
                 shape=(int(spec["shape"][0]), int(spec["shape"][1])),
                 targets=tuple(Target((t["x"], t["y"]), t["peak"], t["sigma"], t["moving"]) for t in spec["targets"]),
-                fires=tuple(FireSource((f["x"], f["y"]), f["radius"], f["smoke_rate"], f["heat_rate"])
-                            for f in spec["fires"]),
+                fires=tuple(
+                    FireSource((f["x"], f["y"]), f["radius"], f["smoke_rate"], f["heat_rate"]) for f in spec["fires"]
+                ),
                 starts=np.asarray(spec["starts"], dtype=float),
-                noise_floor=noise_floor, seed=spec["seed"])
+                noise_floor=noise_floor,
+                seed=spec["seed"],
+            )
         except ValueError as exc:
             raise InputError(("body",), str(exc)) from None
 
@@ -284,8 +327,9 @@ class MissionService:
         extent = (float(row.spec["extent"][0]), float(row.spec["extent"][1]))
         return UncertaintyMap(layers=layers, extent=extent, peaks=peaks), meta
 
-    def replace_map(self, scenario_id: str, grid: np.ndarray, *,
-                    field: Sequence[str] = ("body", "values")) -> tuple[UncertaintyMap, MapRow]:
+    def replace_map(
+        self, scenario_id: str, grid: np.ndarray, *, field: Sequence[str] = ("body", "values")
+    ) -> tuple[UncertaintyMap, MapRow]:
         """Make ``grid`` (ny, nx) the scenario's belief (no peaks); its total becomes the initial one.
 
         ``field`` names the input the grid came from, for errors. Returns the new map.
@@ -301,8 +345,9 @@ class MissionService:
                 raise InputError(field, str(exc)) from None
             return belief, s.put_map(scenario_id, belief.layers, belief.peaks, reset=True)
 
-    def apply_observations(self, scenario_id: str, positions: np.ndarray,
-                           visibility: np.ndarray) -> tuple[UncertaintyMap, MapRow]:
+    def apply_observations(
+        self, scenario_id: str, positions: np.ndarray, visibility: np.ndarray
+    ) -> tuple[UncertaintyMap, MapRow]:
         """Apply measurements atomically: V <- prod_i (1 - m_i w_i) V; returns the new map.
 
         ``positions`` (K, 2) metres, ``visibility`` (K,) the measured m_i in [0, 1], w_i the
@@ -318,13 +363,27 @@ class MissionService:
         with self.storage.session() as s, s.transaction(immediate=True):
             belief, _ = self._load_map(s, scenario_id)
             spec = self._require_scenario(s, scenario_id).spec
-            sensor = Sensor(radius=spec["sensor"]["radius"], kind=spec["sensor"]["kind"], cutoff=spec["sensor"]["cutoff"])
+            sensor = Sensor(
+                radius=spec["sensor"]["radius"], kind=spec["sensor"]["kind"], cutoff=spec["sensor"]["cutoff"]
+            )
             factor = np.ones(belief.shape)
             chunk = max(1, 2**22 // int(np.prod(belief.shape)))
             for i in range(0, len(positions), chunk):
-                w = sensor.footprints(positions[i:i + chunk], belief.extent, belief.shape)
-                factor *= np.prod(1.0 - visibility[i:i + chunk, None, None] * w, axis=0)
+                w = sensor.footprints(positions[i : i + chunk], belief.extent, belief.shape)
+                factor *= np.prod(1.0 - visibility[i : i + chunk, None, None] * w, axis=0)
             belief.apply_factor(np.clip(factor, 0.0, 1.0))
+            return belief, s.put_map(scenario_id, belief.layers, belief.peaks)
+
+    def reset_peaks(self, scenario_id: str, moved: Mapping[int, tuple[float, float]]) -> tuple[UncertaintyMap, MapRow]:
+        """Targets moved: redraw each one's peak (target index -> new (x, y) metres) at its
+        initial height, atomically (paper, section IV-B); returns the new map."""
+        with self.storage.session() as s, s.transaction(immediate=True):
+            belief, _ = self._load_map(s, scenario_id)
+            for index, position in moved.items():
+                try:
+                    belief.reset_peak(int(index), np.asarray(position, dtype=float))
+                except ValueError as exc:
+                    raise InputError(("moved", index), str(exc)) from None
             return belief, s.put_map(scenario_id, belief.layers, belief.peaks)
 
     # -- forecasts --------------------------------------------------------------------
@@ -349,7 +408,9 @@ class MissionService:
             raise InputError(loc, f"the .npz lacks {', '.join(sorted(missing))}")
         density, times = arrays["density"], arrays["times"]
         if density.ndim != 3 or not 1 <= len(density) <= schemas.MAX_FRAMES:
-            raise InputError(loc, f"density must be (T, ny, nx) with 1 <= T <= {schemas.MAX_FRAMES}, got {list(density.shape)}")
+            raise InputError(
+                loc, f"density must be (T, ny, nx) with 1 <= T <= {schemas.MAX_FRAMES}, got {list(density.shape)}"
+            )
         if not all(2 <= n <= schemas.MAX_GRID_SIDE for n in density.shape[1:]):
             raise InputError(loc, f"density frames must be 2 to {schemas.MAX_GRID_SIDE} cells a side")
         if "extent" in arrays and not np.allclose(np.asarray(arrays["extent"], dtype=float).reshape(-1), extent):
@@ -389,10 +450,17 @@ class MissionService:
         assert noise is not None
         ny, nx = row.spec["shape"]
         if body.n_frames * ny * nx > self.settings.max_upload_cells:
-            raise InputError(("body", "n_frames"), f"n_frames x ny x nx must be at most {self.settings.max_upload_cells}")
+            raise InputError(
+                ("body", "n_frames"), f"n_frames x ny x nx must be at most {self.settings.max_upload_cells}"
+            )
         times = np.linspace(0.0, body.duration_s, body.n_frames) if body.n_frames > 1 else np.array([body.duration_s])
-        payload = {"scenario": self._world(row.spec, noise), "times": times, "grid": body.grid,
-                   "spin_up_s": body.spin_up_s, "seed": body.seed}
+        payload = {
+            "scenario": self._world(row.spec, noise),
+            "times": times,
+            "grid": body.grid,
+            "spin_up_s": body.spin_up_s,
+            "seed": body.seed,
+        }
         job_id = str(uuid.uuid4())
         with self.storage.session() as s, s.transaction(immediate=True):
             self._require_scenario(s, scenario_id)
@@ -410,8 +478,9 @@ class MissionService:
                 s.fail_forecast_job(scenario_id, job_id, str(exc))
                 return
             result = future.result()
-            s.put_forecast(scenario_id, result["density"], result["times"], result["extent"],
-                           source="simulated", job_id=job_id)
+            s.put_forecast(
+                scenario_id, result["density"], result["times"], result["extent"], source="simulated", job_id=job_id
+            )
 
     def frame(self, scenario_id: str, t: float) -> tuple[int, float, np.ndarray, ForecastRow]:
         """The forecast frame nearest ``t`` s: (index, its time, density (ny, nx), forecast)."""
@@ -426,7 +495,9 @@ class MissionService:
             raise NotFound(f"scenario {scenario_id} has no forecast frames")
         return index, forecast.times[index], density, forecast
 
-    def _frame_on_grid(self, s: Session, scenario_id: str, t: float, shape: tuple[int, int]) -> tuple[np.ndarray | None, float | None]:
+    def _frame_on_grid(
+        self, s: Session, scenario_id: str, t: float, shape: tuple[int, int]
+    ) -> tuple[np.ndarray | None, float | None]:
         """The forecast frame nearest ``t`` on the map grid, and its time; (None, None) without frames."""
         forecast = s.get_forecast(scenario_id)
         if forecast is None or not forecast.times:
@@ -467,21 +538,42 @@ class MissionService:
                 if not (0 <= x <= extent[0] and 0 <= y <= extent[1]):
                     raise InputError(("body", "starts", i), f"({x:g}, {y:g}) lies outside the space {list(extent)}")
             try:
-                config = PlannerConfig(horizon=body.horizon, n_modes=body.modes, max_step=body.max_step_m,
-                                       dynamics=body.dynamics, control_weight=body.control_weight, max_iter=body.max_iter)
+                config = PlannerConfig(
+                    horizon=body.horizon,
+                    n_modes=body.modes,
+                    max_step=body.max_step_m,
+                    dynamics=body.dynamics,
+                    control_weight=body.control_weight,
+                    max_iter=body.max_iter,
+                )
             except ValueError as exc:
                 raise InputError(("body",), str(exc)) from None
             belief, _ = self._load_map(s, scenario_id)
             density, frame_time = self._frame_on_grid(s, scenario_id, body.t, belief.shape)
             plan_id = str(uuid.uuid4())
             plan = s.insert_plan(plan_id, scenario_id, body.model_dump(mode="json"))
-        payload = {"v": belief.values, "density": density, "frame_time_s": frame_time, "method": body.eid,
-                   "starts": starts, "extent": extent, "config": {
-                       "horizon": config.horizon, "n_modes": config.n_modes, "max_step": config.max_step,
-                       "dynamics": config.dynamics, "control_weight": config.control_weight, "max_iter": config.max_iter}}
+        payload = {
+            "v": belief.values,
+            "density": density,
+            "frame_time_s": frame_time,
+            "method": body.eid,
+            "starts": starts,
+            "extent": extent,
+            "config": {
+                "horizon": config.horizon,
+                "n_modes": config.n_modes,
+                "max_step": config.max_step,
+                "dynamics": config.dynamics,
+                "control_weight": config.control_weight,
+                "max_iter": config.max_iter,
+            },
+        }
         future = self.pool.submit(
-            solve_plan, payload, job_id=plan_id,
-            on_event=lambda event: self._plan_updates.submit(self._plan_progress, plan_id, event))
+            solve_plan,
+            payload,
+            job_id=plan_id,
+            on_event=lambda event: self._plan_updates.submit(self._plan_progress, plan_id, event),
+        )
         future.add_done_callback(lambda f: self._plan_updates.submit(self._plan_done, plan_id, f))
         self.events.publish(plan_event(plan))
         return plan
@@ -542,14 +634,19 @@ class MissionService:
                     while event["status"] not in ("succeeded", "failed"):
                         event = await queue.get()
 
-    async def plan_from(self, scenario_id: str, positions: np.ndarray, t: float, *,
-                        timeout_s: float | None = None, **options: Any) -> PlanRow:
+    async def plan_from(
+        self, scenario_id: str, positions: np.ndarray, t: float, *, timeout_s: float | None = None, **options: Any
+    ) -> PlanRow:
         """Plan from the drones' current ``positions`` (N, 2) metres at time ``t`` s and wait for it.
 
         ``options`` are :class:`~mission_service.schemas.PlanCreate` fields (eid, horizon, modes, ...).
         """
-        body = schemas.PlanCreate(scenario_id=uuid.UUID(scenario_id), t=t,
-                                  starts=[(float(x), float(y)) for x, y in np.asarray(positions, float)], **options)
+        body = schemas.PlanCreate(
+            scenario_id=uuid.UUID(scenario_id),
+            t=t,
+            starts=[(float(x), float(y)) for x, y in np.asarray(positions, float)],
+            **options,
+        )
         plan = await asyncio.to_thread(self.submit_plan, body)
         return await self.wait_plan(plan.id, timeout_s)
 
@@ -568,10 +665,15 @@ class MissionService:
         options = plan.request.get("mission") or {}
         mission = schemas.MissionOptions(**options)
         return plan_to_missions(
-            np.asarray(plan.result["trajectories"], dtype=float), home, altitude_m=mission.altitude_m,
-            layer_spacing_m=mission.layer_spacing_m, speed_m_s=mission.speed_m_s,
-            acceptance_radius_m=mission.acceptance_radius_m, tolerance_m=mission.tolerance_m,
-            end=MissionEnd(mission.end))
+            np.asarray(plan.result["trajectories"], dtype=float),
+            home,
+            altitude_m=mission.altitude_m,
+            layer_spacing_m=mission.layer_spacing_m,
+            speed_m_s=mission.speed_m_s,
+            acceptance_radius_m=mission.acceptance_radius_m,
+            tolerance_m=mission.tolerance_m,
+            end=MissionEnd(mission.end),
+        )
 
     def home(self, plan_id: str) -> Home:
         """The home point of a plan's scenario."""
@@ -589,21 +691,35 @@ class MissionService:
         with self.storage.session() as s:
             registered = {v.system_id: v for v in s.list_vehicles()}
         if assignments is None:
-            assignments = {v.drone: v.system_id for v in registered.values()
-                           if v.scenario_id == plan.scenario_id and v.drone is not None and v.drone < len(missions)}
+            assignments = {
+                v.drone: v.system_id
+                for v in registered.values()
+                if v.scenario_id == plan.scenario_id and v.drone is not None and v.drone < len(missions)
+            }
             if not assignments:
-                raise Conflict(f"no vehicle is registered for the drones of plan {plan_id}: register vehicles "
-                               "with its scenario_id and a drone index, or pass assignments")
+                raise Conflict(
+                    f"no vehicle is registered for the drones of plan {plan_id}: register vehicles "
+                    "with its scenario_id and a drone index, or pass assignments"
+                )
         for i, (drone, system_id) in enumerate(assignments.items()):
             if drone >= len(missions):
                 raise InputError(("body", "assignments", i, "drone"), f"the plan has drones 0..{len(missions) - 1}")
             if system_id not in registered:
                 raise InputError(("body", "assignments", i, "system_id"), f"no vehicle {system_id} is registered")
-        outcomes = self.fleet.upload({sysid: missions[drone] for drone, sysid in assignments.items()},
-                                     self.settings.upload_timeout_s)
-        return [{"drone": drone, "system_id": sysid, "ok": outcomes[sysid].ok, "n_items": len(missions[drone]),
-                 "seconds": outcomes[sysid].seconds, "error": outcomes[sysid].error}
-                for drone, sysid in sorted(assignments.items())]
+        outcomes = self.fleet.upload(
+            {sysid: missions[drone] for drone, sysid in assignments.items()}, self.settings.upload_timeout_s
+        )
+        return [
+            {
+                "drone": drone,
+                "system_id": sysid,
+                "ok": outcomes[sysid].ok,
+                "n_items": len(missions[drone]),
+                "seconds": outcomes[sysid].seconds,
+                "error": outcomes[sysid].error,
+            }
+            for drone, sysid in sorted(assignments.items())
+        ]
 
     # -- vehicles ---------------------------------------------------------------------
 
@@ -619,7 +735,9 @@ class MissionService:
                 if scenario is None:
                     raise InputError(("body", "scenario_id"), f"no scenario {scenario_id}")
                 if body.drone is not None and body.drone >= len(scenario.spec["starts"]):
-                    raise InputError(("body", "drone"), f"the scenario has drones 0..{len(scenario.spec['starts']) - 1}")
+                    raise InputError(
+                        ("body", "drone"), f"the scenario has drones 0..{len(scenario.spec['starts']) - 1}"
+                    )
             s.insert_vehicle(row)
             self.fleet.add(body.system_id, schemas.parse_loopback_udp(body.address))
         return row
@@ -650,4 +768,3 @@ class MissionService:
             if not s.delete_vehicle(system_id):
                 raise NotFound(f"no vehicle {system_id}")
         self.fleet.remove(system_id)
-

@@ -223,7 +223,8 @@ class Session:
 
     def get_scenario(self, scenario_id: str) -> ScenarioRow | None:
         row = self.conn.execute(
-            "SELECT id, name, created_at, spec FROM scenarios WHERE id = ?", (scenario_id,)).fetchone()
+            "SELECT id, name, created_at, spec FROM scenarios WHERE id = ?", (scenario_id,)
+        ).fetchone()
         return None if row is None else ScenarioRow(row[0], row[1], row[2], json.loads(row[3]))
 
     def list_scenarios(self, offset: int, limit: int) -> tuple[list[ScenarioRow], int]:
@@ -243,8 +244,8 @@ class Session:
 
     def get_map(self, scenario_id: str) -> MapRow | None:
         row = self.conn.execute(
-            "SELECT scenario_id, version, initial_total, updated_at FROM maps WHERE scenario_id = ?",
-            (scenario_id,)).fetchone()
+            "SELECT scenario_id, version, initial_total, updated_at FROM maps WHERE scenario_id = ?", (scenario_id,)
+        ).fetchone()
         return None if row is None else MapRow(*row)
 
     def put_map(self, scenario_id: str, layers: np.ndarray, peaks: np.ndarray, *, reset: bool = False) -> MapRow:
@@ -261,11 +262,13 @@ class Session:
             if old is None:
                 self.conn.execute(
                     "INSERT INTO maps (scenario_id, version, initial_total, updated_at) VALUES (?, 1, ?, ?)",
-                    (scenario_id, total, now))
+                    (scenario_id, total, now),
+                )
             else:
                 self.conn.execute(
                     "UPDATE maps SET version = version + 1, updated_at = ?, initial_total = ? WHERE scenario_id = ?",
-                    (now, total if reset else old.initial_total, scenario_id))
+                    (now, total if reset else old.initial_total, scenario_id),
+                )
             new = self.get_map(scenario_id)
         assert new is not None
         return new
@@ -275,12 +278,15 @@ class Session:
     def get_forecast(self, scenario_id: str) -> ForecastRow | None:
         row = self.conn.execute(
             "SELECT scenario_id, status, source, job_id, created_at, updated_at, error, times, shape, extent "
-            "FROM forecasts WHERE scenario_id = ?", (scenario_id,)).fetchone()
+            "FROM forecasts WHERE scenario_id = ?",
+            (scenario_id,),
+        ).fetchone()
         if row is None:
             return None
         shape = None if row[8] is None else tuple(json.loads(row[8]))
-        return ForecastRow(row[0], row[1], row[2], row[3], row[4], row[5], row[6],
-                           json.loads(row[7]), shape, tuple(json.loads(row[9])))
+        return ForecastRow(
+            row[0], row[1], row[2], row[3], row[4], row[5], row[6], json.loads(row[7]), shape, tuple(json.loads(row[9]))
+        )
 
     def start_forecast_job(self, scenario_id: str, job_id: str, extent: tuple[float, float]) -> None:
         """Mark the scenario's forecast as being simulated by ``job_id`` (older frames stay until it ends)."""
@@ -289,12 +295,27 @@ class Session:
         self.conn.execute(
             "INSERT OR REPLACE INTO forecasts (scenario_id, status, source, job_id, created_at, updated_at, error, "
             "times, shape, extent) VALUES (?, 'running', 'simulated', ?, ?, ?, NULL, ?, ?, ?)",
-            (scenario_id, job_id, old.created_at if old else now, now, json.dumps(old.times if old else []),
-             None if old is None or old.shape is None else json.dumps(list(old.shape)), json.dumps(list(extent))),
+            (
+                scenario_id,
+                job_id,
+                old.created_at if old else now,
+                now,
+                json.dumps(old.times if old else []),
+                None if old is None or old.shape is None else json.dumps(list(old.shape)),
+                json.dumps(list(extent)),
+            ),
         )
 
-    def put_forecast(self, scenario_id: str, density: np.ndarray, times: np.ndarray, extent: tuple[float, float],
-                     *, source: str, job_id: str | None = None) -> bool:
+    def put_forecast(
+        self,
+        scenario_id: str,
+        density: np.ndarray,
+        times: np.ndarray,
+        extent: tuple[float, float],
+        *,
+        source: str,
+        job_id: str | None = None,
+    ) -> bool:
         """Replace the scenario's forecast frames (T, ny, nx) and times (T,) in one transaction.
 
         With ``job_id``, only if that job is still the scenario's current forecast job
@@ -313,9 +334,16 @@ class Session:
             self.conn.execute(
                 "INSERT OR REPLACE INTO forecasts (scenario_id, status, source, job_id, created_at, updated_at, "
                 "error, times, shape, extent) VALUES (?, 'ready', ?, ?, ?, ?, NULL, ?, ?, ?)",
-                (scenario_id, source, job_id, old.created_at if old else now, now,
-                 json.dumps([float(t) for t in times]), json.dumps(list(density.shape[1:])),
-                 json.dumps([float(e) for e in extent])),
+                (
+                    scenario_id,
+                    source,
+                    job_id,
+                    old.created_at if old else now,
+                    now,
+                    json.dumps([float(t) for t in times]),
+                    json.dumps(list(density.shape[1:])),
+                    json.dumps([float(e) for e in extent]),
+                ),
             )
         return True
 
@@ -323,7 +351,8 @@ class Session:
         """The simulation ``job_id`` failed: say so, unless another forecast replaced it."""
         self.conn.execute(
             "UPDATE forecasts SET status = 'failed', error = ?, updated_at = ? WHERE scenario_id = ? AND job_id = ?",
-            (error, time.time(), scenario_id, job_id))
+            (error, time.time(), scenario_id, job_id),
+        )
 
     # -- plans ------------------------------------------------------------------------
 
@@ -331,13 +360,24 @@ class Session:
 
     @staticmethod
     def _plan(row: tuple) -> PlanRow:
-        return PlanRow(row[0], row[1], row[2], row[3], json.loads(row[4]),
-                       None if row[5] is None else json.loads(row[5]), row[6], row[7], row[8], row[9])
+        return PlanRow(
+            row[0],
+            row[1],
+            row[2],
+            row[3],
+            json.loads(row[4]),
+            None if row[5] is None else json.loads(row[5]),
+            row[6],
+            row[7],
+            row[8],
+            row[9],
+        )
 
     def insert_plan(self, plan_id: str, scenario_id: str, request: dict) -> PlanRow:
         self.conn.execute(
             "INSERT INTO plans (id, scenario_id, status, request, created_at) VALUES (?, ?, 'queued', ?, ?)",
-            (plan_id, scenario_id, json.dumps(request, allow_nan=False), time.time()))
+            (plan_id, scenario_id, json.dumps(request, allow_nan=False), time.time()),
+        )
         plan = self.get_plan(plan_id)
         assert plan is not None
         return plan
@@ -351,7 +391,8 @@ class Session:
         where, args = ("WHERE scenario_id = ?", (scenario_id,)) if scenario_id else ("", ())
         rows = self.conn.execute(
             f"SELECT {self._PLAN_COLUMNS} FROM plans {where} ORDER BY created_at, id LIMIT ? OFFSET ?",
-            (*args, limit, offset)).fetchall()
+            (*args, limit, offset),
+        ).fetchall()
         count = self.conn.execute(f"SELECT count(*) FROM plans {where}", args).fetchone()[0]
         return [self._plan(r) for r in rows], count
 
@@ -366,8 +407,8 @@ class Session:
         values = [json.dumps(v, allow_nan=False) if k == "result" and v is not None else v for k, v in fields.items()]
         assignments = ", ".join(f"{k} = ?" for k in fields)
         self.conn.execute(
-            f"UPDATE plans SET {assignments} WHERE id = ? AND status NOT IN ('succeeded', 'failed')",
-            (*values, plan_id))
+            f"UPDATE plans SET {assignments} WHERE id = ? AND status NOT IN ('succeeded', 'failed')", (*values, plan_id)
+        )
         return self.get_plan(plan_id)
 
     def delete_plan(self, plan_id: str) -> bool:
@@ -383,10 +424,13 @@ class Session:
         with self.transaction(immediate=True):
             plans = self.conn.execute(
                 "UPDATE plans SET status = 'failed', stage = NULL, error = ?, finished_at = ? "
-                "WHERE status IN ('queued', 'running')", (reason, now)).rowcount
+                "WHERE status IN ('queued', 'running')",
+                (reason, now),
+            ).rowcount
             forecasts = self.conn.execute(
                 "UPDATE forecasts SET status = 'failed', error = ?, updated_at = ? WHERE status = 'running'",
-                (reason, now)).rowcount
+                (reason, now),
+            ).rowcount
         return plans, forecasts
 
     # -- vehicles ---------------------------------------------------------------------
@@ -394,19 +438,22 @@ class Session:
     def insert_vehicle(self, row: VehicleRow) -> None:
         self.conn.execute(
             "INSERT INTO vehicles (system_id, address, name, scenario_id, drone, created_at) VALUES (?, ?, ?, ?, ?, ?)",
-            (row.system_id, row.address, row.name, row.scenario_id, row.drone, row.created_at))
+            (row.system_id, row.address, row.name, row.scenario_id, row.drone, row.created_at),
+        )
 
     def get_vehicle(self, system_id: int) -> VehicleRow | None:
         row = self.conn.execute(
             "SELECT system_id, address, name, scenario_id, drone, created_at FROM vehicles WHERE system_id = ?",
-            (system_id,)).fetchone()
+            (system_id,),
+        ).fetchone()
         return None if row is None else VehicleRow(*row)
 
     def list_vehicles(self, scenario_id: str | None = None) -> list[VehicleRow]:
         where, args = ("WHERE scenario_id = ?", (scenario_id,)) if scenario_id else ("", ())
         rows = self.conn.execute(
-            f"SELECT system_id, address, name, scenario_id, drone, created_at FROM vehicles {where} "
-            "ORDER BY system_id", args).fetchall()
+            f"SELECT system_id, address, name, scenario_id, drone, created_at FROM vehicles {where} ORDER BY system_id",
+            args,
+        ).fetchall()
         return [VehicleRow(*r) for r in rows]
 
     def delete_vehicle(self, system_id: int) -> bool:

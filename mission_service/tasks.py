@@ -37,7 +37,11 @@ def solve_plan(payload: dict[str, Any], report: Report) -> dict[str, Any]:
     report({"stage": "solving"})
     extent = tuple(payload["extent"])
     plan = plan_ergodic(phi, payload["starts"], extent, PlannerConfig(**payload["config"]))
-    numbers = {"ergodic_metric": plan.ergodic_metric, "ergodic_metric_unit": plan.ergodic_metric_unit, "cost": plan.cost}
+    numbers = {
+        "ergodic_metric": plan.ergodic_metric,
+        "ergodic_metric_unit": plan.ergodic_metric_unit,
+        "cost": plan.cost,
+    }
     bad = [name for name, value in numbers.items() if not math.isfinite(value)]
     if bad:
         raise ValueError(f"the solver returned non-finite {', '.join(bad)}")
@@ -64,6 +68,7 @@ def simulate_smoke(payload: dict[str, Any], report: Report) -> dict[str, Any]:
     if payload["seed"] is not None:
         scenario = replace(scenario, seed=payload["seed"])
     report({"stage": "simulating"})
-    forecast = scenario_smoke(scenario, np.asarray(payload["times"], dtype=float),
-                              grid=payload["grid"], spin_up=payload["spin_up_s"])
+    forecast = scenario_smoke(
+        scenario, np.asarray(payload["times"], dtype=float), grid=payload["grid"], spin_up=payload["spin_up_s"]
+    )
     return {"density": forecast.density, "times": forecast.times, "extent": forecast.extent}

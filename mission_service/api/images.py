@@ -9,8 +9,10 @@ from fastapi import Response
 from PIL import Image
 
 PNG = "image/png"
-PNG_RESPONSE = {"content": {PNG: {"schema": {"type": "string", "format": "binary"}}},
-                "description": "JSON, or a PNG picture when Accept prefers image/png"}
+PNG_RESPONSE = {
+    "content": {PNG: {"schema": {"type": "string", "format": "binary"}}},
+    "description": "JSON, or a PNG picture when Accept prefers image/png",
+}
 MIN_PIXELS = 256
 
 

@@ -33,8 +33,9 @@ row-major `values` list indexed [y, x] (row 0 is the south edge). Requests that 
 `Authorization: Bearer <token>`."""
 
 
-def create_app(settings: Settings | None = None, *, routers: Sequence[APIRouter] = ROUTERS,
-               lifespans: Sequence[Lifespan] = ()) -> FastAPI:
+def create_app(
+    settings: Settings | None = None, *, routers: Sequence[APIRouter] = ROUTERS, lifespans: Sequence[Lifespan] = ()
+) -> FastAPI:
     """The service's app for ``settings`` (default: read from the environment).
 
     Refuses settings with auth on and no token: ``serve`` generates one first.
@@ -56,15 +57,17 @@ def create_app(settings: Settings | None = None, *, routers: Sequence[APIRouter]
         finally:
             await asyncio.to_thread(service.close)
 
-    app = FastAPI(title="Wildfire ergodic search mission service", version=__version__, description=DESCRIPTION,
-                  lifespan=lifespan)
+    app = FastAPI(
+        title="Wildfire ergodic search mission service", version=__version__, description=DESCRIPTION, lifespan=lifespan
+    )
     app.state.settings = settings
     errors.install(app)
     for router in routers:
         app.include_router(router)
     token = settings.token.get_secret_value() if settings.auth and settings.token is not None else None
-    app.add_middleware(GuardMiddleware, token=token, protect_reads=settings.protect_reads,
-                       max_body_bytes=settings.max_body_bytes)
+    app.add_middleware(
+        GuardMiddleware, token=token, protect_reads=settings.protect_reads, max_body_bytes=settings.max_body_bytes
+    )
 
     def openapi() -> dict:
         if app.openapi_schema is None:

@@ -4,8 +4,8 @@ Both run as one pure ASGI middleware, so a request without the token is answered
 before its body is read (an unauthenticated upload is never buffered) and an oversized
 body 413 before it is parsed. The rule of which requests need the token lives in
 :func:`requires_token`; :func:`document_guard` writes the same rules into the OpenAPI
-schema (a bearer scheme and a 401 response on each protected operation, a 413 on each
-operation with a body).
+schema (a bearer scheme and a 401 response on each protected operation, a 400 and a 413
+on each operation with a body).
 """
 
 from __future__ import annotations
@@ -36,8 +36,15 @@ def requires_token(method: str, path: str, *, protect_reads: bool) -> bool:
 
 def _json_response(status: int, detail: str, extra_headers: list[tuple[bytes, bytes]] = ()) -> tuple[Message, Message]:
     body = json.dumps({"detail": detail}).encode()
-    start = {"type": "http.response.start", "status": status, "headers": [
-        (b"content-type", b"application/json"), (b"content-length", str(len(body)).encode()), *extra_headers]}
+    start = {
+        "type": "http.response.start",
+        "status": status,
+        "headers": [
+            (b"content-type", b"application/json"),
+            (b"content-length", str(len(body)).encode()),
+            *extra_headers,
+        ],
+    }
     return start, {"type": "http.response.body", "body": body}
 
 
@@ -87,16 +94,21 @@ class GuardMiddleware:
 
 
 def document_guard(schema: dict[str, Any], *, auth: bool, protect_reads: bool) -> dict[str, Any]:
-    """Document the middleware: 413 on operations with a body; with ``auth``, the bearer
-    scheme and a 401 on each operation :func:`requires_token` protects."""
+    """Document what happens before a route runs: 400 (unparsable) and 413 (too large) on
+    operations with a body; with ``auth``, the bearer scheme and a 401 on each operation
+    :func:`requires_token` protects."""
     error = {"content": {"application/json": {"schema": {"$ref": "#/components/schemas/ErrorPublic"}}}}
     if auth:
         schema.setdefault("components", {}).setdefault("securitySchemes", {})[SCHEME] = {
-            "type": "http", "scheme": "bearer", "description": "the service token (MISSION_SERVICE_TOKEN, or printed by serve)"}
+            "type": "http",
+            "scheme": "bearer",
+            "description": "the service token (MISSION_SERVICE_TOKEN, or printed by serve)",
+        }
     for path, operations in schema.get("paths", {}).items():
         for method, operation in operations.items():
             responses = operation.setdefault("responses", {})
             if "requestBody" in operation:
+                responses["400"] = {"description": "the body cannot be parsed (e.g. not UTF-8)", **error}
                 responses["413"] = {"description": "request body too large", **error}
             if auth and requires_token(method, path, protect_reads=protect_reads):
                 operation["security"] = [{SCHEME: []}]

@@ -27,22 +27,34 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("--host", metavar="ADDR", help="loopback address (default 127.0.0.1)")
     parser.add_argument("--port", type=int, metavar="PORT", help="TCP port, 0 for a free one (default 8000)")
-    parser.add_argument("--data-dir", type=Path, metavar="DIR", help="folder of the SQLite database (default mission-data)")
-    parser.add_argument("--workers", type=int, metavar="N", help="worker processes for plans and simulations (default 2)")
+    parser.add_argument(
+        "--data-dir", type=Path, metavar="DIR", help="folder of the SQLite database (default mission-data)"
+    )
+    parser.add_argument(
+        "--workers", type=int, metavar="N", help="worker processes for plans and simulations (default 2)"
+    )
     parser.set_defaults(func=run)
 
 
 def load_settings(args: argparse.Namespace) -> Settings:
     """The environment's settings with the command line's overrides; ValueError in one line."""
-    overrides = {name: value for name, value in (("host", args.host), ("port", args.port),
-                                                 ("data_dir", args.data_dir), ("workers", args.workers))
-                 if value is not None}
+    overrides = {
+        name: value
+        for name, value in (
+            ("host", args.host),
+            ("port", args.port),
+            ("data_dir", args.data_dir),
+            ("workers", args.workers),
+        )
+        if value is not None
+    }
     try:
         return Settings(**overrides)
     except ValidationError as exc:
         problems = "; ".join(
             f"MISSION_SERVICE_{'.'.join(str(p) for p in e['loc']).upper() or 'SETTINGS'}: {e['msg']}"
-            for e in exc.errors())
+            for e in exc.errors()
+        )
         raise ValueError(f"bad settings: {problems}") from None
 
 
@@ -55,8 +67,11 @@ def run(args: argparse.Namespace) -> int:
     if generated is not None:
         print(f"bearer token (generated, shown once): {generated}", flush=True)
     if not settings.auth:
-        print("warning: auth is off (MISSION_SERVICE_AUTH=false): anyone on this machine can change state",
-              file=sys.stderr, flush=True)
+        print(
+            "warning: auth is off (MISSION_SERVICE_AUTH=false): anyone on this machine can change state",
+            file=sys.stderr,
+            flush=True,
+        )
     app = create_app(settings)
     family = socket.AF_INET6 if ":" in settings.host else socket.AF_INET
     sock = socket.socket(family, socket.SOCK_STREAM)

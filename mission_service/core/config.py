@@ -16,10 +16,22 @@ from typing import Literal
 from pydantic import Field, SecretStr, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
-PLACEHOLDER_TOKENS = frozenset({
-    "changeme", "changethis", "change-me", "change_me", "secret", "token", "password",
-    "default", "test", "example", "admin", "xxx",
-})
+PLACEHOLDER_TOKENS = frozenset(
+    {
+        "changeme",
+        "changethis",
+        "change-me",
+        "change_me",
+        "secret",
+        "token",
+        "password",
+        "default",
+        "test",
+        "example",
+        "admin",
+        "xxx",
+    }
+)
 MIN_TOKEN_LENGTH = 16
 
 
@@ -86,7 +98,7 @@ class Settings(BaseSettings):
             return None
         text = value.get_secret_value()
         if text.strip().lower() in PLACEHOLDER_TOKENS or len(set(text)) < 4:
-            raise ValueError("token is a placeholder; set a random one (e.g. python -c 'import secrets; print(secrets.token_urlsafe(32))')")
+            raise ValueError("token is a placeholder; set a random one (e.g. `openssl rand -base64 32`)")
         if len(text) < MIN_TOKEN_LENGTH:
             raise ValueError(f"token must be at least {MIN_TOKEN_LENGTH} characters")
         return value

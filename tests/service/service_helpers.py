@@ -45,11 +45,16 @@ class Server:
     def __init__(self, data_dir: Path, *, token: str | None = TOKEN, env: dict[str, str] | None = None) -> None:
         self.data_dir = data_dir
         self.env = {k: v for k, v in os.environ.items() if not k.startswith("MISSION_SERVICE_")}
-        self.env.update({
-            "MISSION_SERVICE_DATA_DIR": str(data_dir), "MISSION_SERVICE_WORKERS": "2",
-            "MISSION_SERVICE_LOG_LEVEL": "warning", "MISSION_SERVICE_MAVLINK_TIMEOUT_S": "0.3",
-            "MISSION_SERVICE_MAVLINK_RETRIES": "2", "MISSION_SERVICE_UPLOAD_TIMEOUT_S": "20",
-        })
+        self.env.update(
+            {
+                "MISSION_SERVICE_DATA_DIR": str(data_dir),
+                "MISSION_SERVICE_WORKERS": "2",
+                "MISSION_SERVICE_LOG_LEVEL": "warning",
+                "MISSION_SERVICE_MAVLINK_TIMEOUT_S": "0.3",
+                "MISSION_SERVICE_MAVLINK_RETRIES": "2",
+                "MISSION_SERVICE_UPLOAD_TIMEOUT_S": "20",
+            }
+        )
         if token is not None:
             self.env["MISSION_SERVICE_TOKEN"] = token
         self.env.update(env or {})
@@ -61,8 +66,12 @@ class Server:
         """Start and wait until /readyz answers 200."""
         self.lines.clear()
         self.process = subprocess.Popen(
-            [sys.executable, "-m", "mission_service.cli", "serve", "--port", "0"], env=self.env,
-            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+            [sys.executable, "-m", "mission_service.cli", "serve", "--port", "0"],
+            env=self.env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
         listening = threading.Event()
 
         def read(stream=self.process.stdout) -> None:

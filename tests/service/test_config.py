@@ -18,7 +18,9 @@ def test_settings_read_the_prefixed_environment(monkeypatch, tmp_path):
     assert settings.database_path == tmp_path / "mission.sqlite3"
 
 
-@pytest.mark.parametrize("token", ["changeme", "CHANGEME", "changethis", "secret", "aaaaaaaaaaaaaaaaaaaa", "short-token"])
+@pytest.mark.parametrize(
+    "token", ["changeme", "CHANGEME", "changethis", "secret", "aaaaaaaaaaaaaaaaaaaa", "short-token"]
+)
 def test_placeholder_and_short_tokens_are_refused(token):
     with pytest.raises(ValidationError, match="token"):
         Settings(token=token)

@@ -15,8 +15,15 @@ def smoky(api) -> tuple[str, np.ndarray, np.ndarray]:
     """A scenario with a random map and a two-frame forecast on a coarser grid."""
     rng = np.random.default_rng(4)
     values = rng.uniform(0, 1, (12, 12))
-    sid = api.post("/scenarios", json={"extent": [60.0, 60.0], "shape": [12, 12], "starts": [[0.0, 0.0]],
-                                       "uncertainty": {"shape": [12, 12], "values": values.ravel().tolist()}}).json()["id"]
+    sid = api.post(
+        "/scenarios",
+        json={
+            "extent": [60.0, 60.0],
+            "shape": [12, 12],
+            "starts": [[0.0, 0.0]],
+            "uncertainty": {"shape": [12, 12], "values": values.ravel().tolist()},
+        },
+    ).json()["id"]
     density = np.zeros((2, 12, 12))
     density[1, :6] = rng.uniform(0, 1, (6, 12))
     buffer = io.BytesIO()

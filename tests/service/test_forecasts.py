@@ -10,8 +10,12 @@ import pytest
 
 from sim.forecast import SmokeForecast
 
-SPEC = {"extent": [100.0, 100.0], "shape": [16, 16], "starts": [[5.0, 5.0]],
-        "fires": [{"x": 50.0, "y": 15.0, "radius": 8.0, "heat_rate": 3.0}]}
+SPEC = {
+    "extent": [100.0, 100.0],
+    "shape": [16, 16],
+    "starts": [[5.0, 5.0]],
+    "fires": [{"x": 50.0, "y": 15.0, "radius": 8.0, "heat_rate": 3.0}],
+}
 
 
 def _npz(**arrays) -> bytes:
@@ -27,8 +31,10 @@ def space(api) -> str:
 
 def test_upload_then_read_frames_by_time(api, space):
     density = np.random.default_rng(1).uniform(0, 1, (3, 8, 12)).astype(np.float32)
-    response = api.put(f"/scenarios/{space}/forecast",
-                       files={"file": ("f.npz", _npz(density=density, times=[0.0, 10.0, 20.0], extent=[100.0, 100.0]))})
+    response = api.put(
+        f"/scenarios/{space}/forecast",
+        files={"file": ("f.npz", _npz(density=density, times=[0.0, 10.0, 20.0], extent=[100.0, 100.0]))},
+    )
     assert response.status_code == 200, response.text
     meta = response.json()
     assert (meta["status"], meta["source"], meta["n_frames"], meta["shape"]) == ("ready", "upload", 3, [8, 12])
@@ -40,14 +46,17 @@ def test_upload_then_read_frames_by_time(api, space):
     assert png.headers["content-type"] == "image/png" and png.content.startswith(b"\x89PNG")
 
 
-@pytest.mark.parametrize(("arrays", "fragment"), [
-    ({"density": np.ones((2, 8, 8))}, "lacks times"),
-    ({"density": np.ones((2, 8, 8)), "times": [1.0, 0.0]}, "increasing"),
-    ({"density": -np.ones((2, 8, 8)), "times": [0.0, 1.0]}, ">= 0"),
-    ({"density": np.full((2, 8, 8), np.nan), "times": [0.0, 1.0]}, "finite"),
-    ({"density": np.ones((8, 8)), "times": [0.0]}, "(T, ny, nx)"),
-    ({"density": np.ones((1, 8, 8)), "times": [0.0], "extent": [50.0, 100.0]}, "extent"),
-])
+@pytest.mark.parametrize(
+    ("arrays", "fragment"),
+    [
+        ({"density": np.ones((2, 8, 8))}, "lacks times"),
+        ({"density": np.ones((2, 8, 8)), "times": [1.0, 0.0]}, "increasing"),
+        ({"density": -np.ones((2, 8, 8)), "times": [0.0, 1.0]}, ">= 0"),
+        ({"density": np.full((2, 8, 8), np.nan), "times": [0.0, 1.0]}, "finite"),
+        ({"density": np.ones((8, 8)), "times": [0.0]}, "(T, ny, nx)"),
+        ({"density": np.ones((1, 8, 8)), "times": [0.0], "extent": [50.0, 100.0]}, "extent"),
+    ],
+)
 def test_bad_forecasts_get_422_naming_the_file_and_keep_the_old_one(api, space, arrays, fragment):
     good = _npz(density=np.ones((1, 8, 8)), times=[0.0])
     assert api.put(f"/scenarios/{space}/forecast", files={"file": ("f.npz", good)}).status_code == 200
@@ -71,7 +80,12 @@ def test_a_simulated_forecast_is_a_job_that_ends_ready(api, space):
     while (meta := api.get(f"/scenarios/{space}/forecast").json())["status"] == "running":
         assert time.monotonic() < deadline
         time.sleep(0.1)
-    assert (meta["status"], meta["source"], meta["shape"], meta["times"]) == ("ready", "simulated", [16, 16], [0.0, 10.0, 20.0])
+    assert (meta["status"], meta["source"], meta["shape"], meta["times"]) == (
+        "ready",
+        "simulated",
+        [16, 16],
+        [0.0, 10.0, 20.0],
+    )
     last = np.array(api.get(f"/scenarios/{space}/forecast/frame", params={"t": 20}).json()["values"])
     assert last.max() > 0  # the fire has put smoke on the map
 
@@ -87,8 +101,9 @@ def test_no_forecast_is_404(api, space):
 
 
 def test_the_upload_matches_the_library_forecast(api, space, tmp_path):
-    forecast = SmokeForecast(density=np.random.default_rng(2).uniform(0, 1, (4, 16, 16)), times=np.arange(4.0) * 5,
-                             extent=(100.0, 100.0))
+    forecast = SmokeForecast(
+        density=np.random.default_rng(2).uniform(0, 1, (4, 16, 16)), times=np.arange(4.0) * 5, extent=(100.0, 100.0)
+    )
     path = tmp_path / "f.npz"
     forecast.save(path)
     api.put(f"/scenarios/{space}/forecast", files={"file": ("f.npz", path.read_bytes())})

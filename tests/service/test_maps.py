@@ -9,8 +9,13 @@ import pytest
 
 from sim.sensor import Sensor
 
-SPEC = {"extent": [20.0, 10.0], "shape": [10, 20], "starts": [[1.0, 1.0]], "background": 1.0,
-        "sensor": {"radius": 1.5, "kind": "gaussian"}}
+SPEC = {
+    "extent": [20.0, 10.0],
+    "shape": [10, 20],
+    "starts": [[1.0, 1.0]],
+    "background": 1.0,
+    "sensor": {"radius": 1.5, "kind": "gaussian"},
+}
 
 
 @pytest.fixture
@@ -20,8 +25,11 @@ def flat(api) -> str:
 
 
 def test_observations_apply_the_papers_update(api, flat):
-    observations = [{"x": 5.0, "y": 5.0, "visibility": 1.0}, {"x": 6.0, "y": 5.0, "visibility": 0.5},
-                    {"x": 15.0, "y": 2.0, "visibility": 0.0}]
+    observations = [
+        {"x": 5.0, "y": 5.0, "visibility": 1.0},
+        {"x": 6.0, "y": 5.0, "visibility": 0.5},
+        {"x": 15.0, "y": 2.0, "visibility": 0.0},
+    ]
     response = api.post(f"/scenarios/{flat}/map/observations", json={"observations": observations})
     assert response.status_code == 200, response.text
     summary = response.json()
@@ -51,12 +59,15 @@ def test_replace_with_json_then_npy(api, flat):
     np.testing.assert_array_equal(np.array(api.get(f"/scenarios/{flat}/map").json()["values"]).reshape(10, 20), grid)
 
 
-@pytest.mark.parametrize(("payload", "field"), [
-    (np.ones((5, 5)), "file"),
-    (-np.ones((10, 20)), "file"),
-    (np.full((10, 20), np.inf), "file"),
-    (b"not numpy", "file"),
-])
+@pytest.mark.parametrize(
+    ("payload", "field"),
+    [
+        (np.ones((5, 5)), "file"),
+        (-np.ones((10, 20)), "file"),
+        (np.full((10, 20), np.inf), "file"),
+        (b"not numpy", "file"),
+    ],
+)
 def test_bad_npy_uploads_get_422_and_keep_the_map(api, flat, payload, field):
     before = api.get(f"/scenarios/{flat}/map").json()
     if isinstance(payload, bytes):
@@ -71,11 +82,14 @@ def test_bad_npy_uploads_get_422_and_keep_the_map(api, flat, payload, field):
     assert api.get(f"/scenarios/{flat}/map").json() == before
 
 
-@pytest.mark.parametrize(("body", "fragment"), [
-    ({"shape": [10, 10], "values": [1.0] * 100}, "shape"),
-    ({"shape": [10, 20], "values": [-1.0] * 200}, "values"),
-    ({"shape": [10, 20], "values": [1.0] * 199}, "values"),
-])
+@pytest.mark.parametrize(
+    ("body", "fragment"),
+    [
+        ({"shape": [10, 10], "values": [1.0] * 100}, "shape"),
+        ({"shape": [10, 20], "values": [-1.0] * 200}, "values"),
+        ({"shape": [10, 20], "values": [1.0] * 199}, "values"),
+    ],
+)
 def test_bad_json_grids_get_422(api, flat, body, fragment):
     response = api.put(f"/scenarios/{flat}/map", json=body)
     assert response.status_code == 422 and fragment in response.text
@@ -94,8 +108,9 @@ def test_concurrent_observation_batches_all_count(api, flat, server):
 
     def post(x: float) -> int:
         with server.client() as client:
-            return client.post(f"/scenarios/{flat}/map/observations",
-                               json={"observations": [{"x": x, "y": 5.0, "visibility": 1.0}]}).status_code
+            return client.post(
+                f"/scenarios/{flat}/map/observations", json={"observations": [{"x": x, "y": 5.0, "visibility": 1.0}]}
+            ).status_code
 
     xs = [2.0, 6.0, 10.0, 14.0, 18.0, 4.0, 8.0, 12.0]
     with concurrent.futures.ThreadPoolExecutor(8) as executor:
@@ -104,3 +119,10 @@ def test_concurrent_observation_batches_all_count(api, flat, server):
     summary = api.get(f"/scenarios/{flat}/map").json()
     assert summary["version"] == 1 + len(xs)
     np.testing.assert_allclose(np.array(summary["values"]).reshape(10, 20), np.prod(1 - w, axis=0), rtol=1e-12)
+
+
+def test_an_npz_is_not_an_npy(api, flat):
+    buffer = io.BytesIO()
+    np.savez(buffer, v=np.ones((10, 20)))
+    response = api.put(f"/scenarios/{flat}/map/file", files={"file": ("v.npy", buffer.getvalue())})
+    assert response.status_code == 422 and "npz" in response.text

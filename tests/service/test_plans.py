@@ -66,11 +66,19 @@ def test_a_failed_solve_is_a_failed_job_with_its_reason(api, scenario):
     assert api.get(f"/plans/{accepted['id']}/missions").status_code == 409
 
 
-@pytest.mark.parametrize(("change", "field"), [
-    ({"horizon": 1}, "horizon"), ({"horizon": 201}, "horizon"), ({"modes": 0}, "modes"),
-    ({"starts": [[1.0, 1.0]] * 21}, "starts"), ({"starts": [[500.0, 1.0]]}, "starts"),
-    ({"eid": "entropy"}, "eid"), ({"max_step_m": 0}, "max_step_m"), ({"t": -1.0}, "t"),
-])
+@pytest.mark.parametrize(
+    ("change", "field"),
+    [
+        ({"horizon": 1}, "horizon"),
+        ({"horizon": 201}, "horizon"),
+        ({"modes": 0}, "modes"),
+        ({"starts": [[1.0, 1.0]] * 21}, "starts"),
+        ({"starts": [[500.0, 1.0]]}, "starts"),
+        ({"eid": "entropy"}, "eid"),
+        ({"max_step_m": 0}, "max_step_m"),
+        ({"t": -1.0}, "t"),
+    ],
+)
 def test_bad_plans_get_422_naming_the_field_and_queue_nothing(api, scenario, change, field):
     before = api.get("/plans", params={"limit": 1}).json()["count"]
     response = api.post("/plans", json={"scenario_id": scenario["id"], **change})

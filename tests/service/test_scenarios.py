@@ -7,9 +7,14 @@ import uuid
 import pytest
 
 SPEC = {
-    "name": "ridge", "extent": [200.0, 100.0], "shape": [20, 40],
+    "name": "ridge",
+    "extent": [200.0, 100.0],
+    "shape": [20, 40],
     "home": {"latitude_deg": 38.3, "longitude_deg": -122.5, "altitude_m": 40.0},
-    "targets": [{"x": 50.0, "y": 50.0, "peak": 1.0, "sigma": 8.0}, {"x": 150.0, "y": 30.0, "peak": 0.5, "sigma": 5.0, "moving": True}],
+    "targets": [
+        {"x": 50.0, "y": 50.0, "peak": 1.0, "sigma": 8.0},
+        {"x": 150.0, "y": 30.0, "peak": 0.5, "sigma": 5.0, "moving": True},
+    ],
     "fires": [{"x": 100.0, "y": 10.0, "radius": 6.0}],
     "starts": [[0.0, 0.0], [200.0, 100.0]],
 }
@@ -41,7 +46,9 @@ def test_the_map_starts_as_peaks_over_the_background(api):
 
 def test_an_uploaded_uncertainty_grid_is_the_background(api):
     values = [float(i % 7) for i in range(20 * 40)]
-    body = api.post("/scenarios", json={**SPEC, "targets": [], "uncertainty": {"shape": [20, 40], "values": values}}).json()
+    body = api.post(
+        "/scenarios", json={**SPEC, "targets": [], "uncertainty": {"shape": [20, 40], "values": values}}
+    ).json()
     assert api.get(f"/scenarios/{body['id']}/map").json()["values"] == values
 
 
@@ -50,21 +57,27 @@ def test_generated_scenarios_follow_their_seed(api):
     again = api.post("/scenarios/generate", json={"seed": 5, "n_drones": 2, "side": 40}).json()
     assert first["id"] != again["id"]
     assert first["targets"] == again["targets"] and first["starts"] == again["starts"] and first["seed"] == 5
-    assert api.get(f"/scenarios/{first['id']}/map").json()["values"] == api.get(f"/scenarios/{again['id']}/map").json()["values"]
+    assert (
+        api.get(f"/scenarios/{first['id']}/map").json()["values"]
+        == api.get(f"/scenarios/{again['id']}/map").json()["values"]
+    )
 
 
-@pytest.mark.parametrize(("change", "field"), [
-    ({"starts": [[250.0, 0.0]]}, "starts[0]"),
-    ({"targets": [{"x": 5.0, "y": -1.0, "peak": 1.0, "sigma": 1.0}]}, "targets[0]"),
-    ({"shape": [4, 40]}, "shape"),
-    ({"shape": [20, 5000]}, "shape"),
-    ({"starts": [[1.0, 1.0]] * 21}, "starts"),
-    ({"extent": [0.0, 100.0]}, "extent"),
-    ({"uncertainty": {"shape": [20, 40], "values": [1.0]}}, "values"),
-    ({"uncertainty": {"shape": [10, 10], "values": [1.0] * 100}}, "uncertainty"),
-    ({"home": {"latitude_deg": 95.0, "longitude_deg": 0.0}}, "latitude_deg"),
-    ({"colour": "red"}, "colour"),
-])
+@pytest.mark.parametrize(
+    ("change", "field"),
+    [
+        ({"starts": [[250.0, 0.0]]}, "starts[0]"),
+        ({"targets": [{"x": 5.0, "y": -1.0, "peak": 1.0, "sigma": 1.0}]}, "targets[0]"),
+        ({"shape": [4, 40]}, "shape"),
+        ({"shape": [20, 5000]}, "shape"),
+        ({"starts": [[1.0, 1.0]] * 21}, "starts"),
+        ({"extent": [0.0, 100.0]}, "extent"),
+        ({"uncertainty": {"shape": [20, 40], "values": [1.0]}}, "values"),
+        ({"uncertainty": {"shape": [10, 10], "values": [1.0] * 100}}, "uncertainty"),
+        ({"home": {"latitude_deg": 95.0, "longitude_deg": 0.0}}, "latitude_deg"),
+        ({"colour": "red"}, "colour"),
+    ],
+)
 def test_bad_scenarios_get_422_naming_the_field_and_store_nothing(api, change, field):
     before = api.get("/scenarios", params={"limit": 1}).json()["count"]
     response = api.post("/scenarios", json={**SPEC, **change})

@@ -36,8 +36,9 @@ def _npy() -> bytes:
     return buffer.getvalue()
 
 
-@pytest.mark.parametrize("headers", [{}, {"Authorization": "Bearer wrong-token-0123456789"},
-                                     {"Authorization": "Basic dXNlcjpwYXNz"}])
+@pytest.mark.parametrize(
+    "headers", [{}, {"Authorization": "Bearer wrong-token-0123456789"}, {"Authorization": "Basic dXNlcjpwYXNz"}]
+)
 def test_changes_without_the_token_are_401_and_change_nothing(api, anon, scenario, plan, headers):
     sid, pid = scenario["id"], plan["id"]
     before = _state(api, sid)
@@ -71,21 +72,33 @@ def test_reads_are_open_by_default(anon, scenario):
 
 
 def test_generated_token_protected_reads_and_body_limit(tmp_path):
-    srv = Server(tmp_path, token=None, env={"MISSION_SERVICE_PROTECT_READS": "true",
-                                            "MISSION_SERVICE_MAX_BODY_BYTES": "20000",
-                                            "MISSION_SERVICE_WORKERS": "1"}).start()
+    srv = Server(
+        tmp_path,
+        token=None,
+        env={
+            "MISSION_SERVICE_PROTECT_READS": "true",
+            "MISSION_SERVICE_MAX_BODY_BYTES": "20000",
+            "MISSION_SERVICE_WORKERS": "1",
+        },
+    ).start()
     try:
         printed = [line for line in srv.lines if "bearer token" in line]
         assert len(printed) == 1
         token = re.search(r"shown once\): (\S+)", printed[0]).group(1)
-        with httpx.Client(base_url=srv.url, headers={"Authorization": f"Bearer {token}"}) as api, \
-                httpx.Client(base_url=srv.url) as anon:
+        with (
+            httpx.Client(base_url=srv.url, headers={"Authorization": f"Bearer {token}"}) as api,
+            httpx.Client(base_url=srv.url) as anon,
+        ):
             assert anon.get("/scenarios").status_code == 401
             assert anon.get("/healthz").status_code == 200 and anon.get("/readyz").status_code == 200
             assert anon.get("/openapi.json").status_code == 200
             assert api.get("/scenarios").json()["count"] == 0
-            big = {"extent": [10, 10], "shape": [80, 80], "starts": [[1, 1]],
-                   "uncertainty": {"shape": [80, 80], "values": [0.5] * 6400}}
+            big = {
+                "extent": [10, 10],
+                "shape": [80, 80],
+                "starts": [[1, 1]],
+                "uncertainty": {"shape": [80, 80], "values": [0.5] * 6400},
+            }
             response = api.post("/scenarios", json=big)
             assert response.status_code == 413 and "20000" in response.json()["detail"]
 
@@ -121,8 +134,13 @@ def test_auth_off_is_explicit_and_warned(tmp_path):
 def test_serve_refuses_a_placeholder_token(tmp_path):
     env = {k: v for k, v in os.environ.items() if not k.startswith("MISSION_SERVICE_")}
     env.update(MISSION_SERVICE_TOKEN="changeme", MISSION_SERVICE_DATA_DIR=str(tmp_path))
-    done = subprocess.run([sys.executable, "-m", "mission_service.cli", "serve", "--port", "0"], env=env,
-                          capture_output=True, text=True, timeout=60)
+    done = subprocess.run(
+        [sys.executable, "-m", "mission_service.cli", "serve", "--port", "0"],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert done.returncode == 2
     assert "MISSION_SERVICE_TOKEN" in done.stderr and "placeholder" in done.stderr
     assert len(done.stderr.strip().splitlines()) == 1

@@ -83,8 +83,9 @@ def test_a_forecast_job_does_not_overwrite_a_newer_upload(storage):
         _scenario(s)
         s.start_forecast_job("s1", "job-1", (10.0, 10.0))
         assert s.put_forecast("s1", np.ones((2, 8, 8)), np.array([0.0, 1.0]), (10.0, 10.0), source="upload")
-        assert not s.put_forecast("s1", np.zeros((3, 8, 8)), np.arange(3.0), (10.0, 10.0), source="simulated",
-                                  job_id="job-1")
+        assert not s.put_forecast(
+            "s1", np.zeros((3, 8, 8)), np.arange(3.0), (10.0, 10.0), source="simulated", job_id="job-1"
+        )
         row = s.get_forecast("s1")
     assert (row.source, row.times, row.status) == ("upload", [0.0, 1.0], "ready")
 

@@ -19,10 +19,18 @@ router = APIRouter(prefix="/scenarios/{scenario_id}/forecast", tags=["forecasts"
 
 def forecast_public(row: ForecastRow) -> dict:
     """The :class:`ForecastPublic` fields of a stored forecast."""
-    return {"scenario_id": row.scenario_id, "status": row.status, "source": row.source,
-            "created_at": datetime.fromtimestamp(row.created_at, UTC),
-            "updated_at": datetime.fromtimestamp(row.updated_at, UTC), "error": row.error,
-            "n_frames": len(row.times), "shape": row.shape, "extent": row.extent, "times": row.times}
+    return {
+        "scenario_id": row.scenario_id,
+        "status": row.status,
+        "source": row.source,
+        "created_at": datetime.fromtimestamp(row.created_at, UTC),
+        "updated_at": datetime.fromtimestamp(row.updated_at, UTC),
+        "error": row.error,
+        "n_frames": len(row.times),
+        "shape": row.shape,
+        "extent": row.extent,
+        "times": row.times,
+    }
 
 
 @router.get("", response_model=ForecastPublic, summary="Read the forecast: status, frame times, shape")
@@ -30,27 +38,54 @@ def read_forecast(scenario_id: uuid.UUID, service: ServiceDep) -> dict:
     return forecast_public(service.forecast(str(scenario_id)))
 
 
-@router.put("", response_model=ForecastPublic,
-            summary="Replace the forecast with an .npz of density (T, ny, nx) and times (T,) seconds")
-def upload_forecast(scenario_id: uuid.UUID, service: ServiceDep,
-                    file: Annotated[UploadFile, File(description=".npz with density, times and optionally extent")]) -> dict:
+@router.put(
+    "",
+    response_model=ForecastPublic,
+    summary="Replace the forecast with an .npz of density (T, ny, nx) and times (T,) seconds",
+)
+def upload_forecast(
+    scenario_id: uuid.UUID,
+    service: ServiceDep,
+    file: Annotated[UploadFile, File(description=".npz with density, times and optionally extent")],
+) -> dict:
     return forecast_public(service.upload_forecast(str(scenario_id), file.file.read()))
 
 
-@router.post("/simulate", response_model=ForecastPublic, status_code=status.HTTP_202_ACCEPTED, responses=UNAVAILABLE,
-             summary="Simulate the scenario's fires' smoke as a job; the forecast is running until it is ready")
+@router.post(
+    "/simulate",
+    response_model=ForecastPublic,
+    status_code=status.HTTP_202_ACCEPTED,
+    responses=UNAVAILABLE,
+    summary="Simulate the scenario's fires' smoke as a job; the forecast is running until it is ready",
+)
 def simulate_forecast(scenario_id: uuid.UUID, body: ForecastSimulate, service: ServiceDep, response: Response) -> dict:
     row = service.simulate_forecast(str(scenario_id), body)
     response.headers["Location"] = f"/scenarios/{scenario_id}/forecast"
     return forecast_public(row)
 
 
-@router.get("/frame", response_model=FramePublic, responses={200: PNG_RESPONSE},
-            summary="The frame nearest time t (JSON, or PNG when Accept prefers image/png)")
-def read_frame(scenario_id: uuid.UUID, service: ServiceDep, png: PngDep,
-               t: Annotated[float, Query(ge=-1e9, le=1e9, description="seconds")] = 0.0) -> dict | Response:
+@router.get(
+    "/frame",
+    response_model=FramePublic,
+    responses={200: PNG_RESPONSE},
+    summary="The frame nearest time t (JSON, or PNG when Accept prefers image/png)",
+)
+def read_frame(
+    scenario_id: uuid.UUID,
+    service: ServiceDep,
+    png: PngDep,
+    t: Annotated[float, Query(ge=-1e9, le=1e9, description="seconds")] = 0.0,
+) -> dict | Response:
     index, time_s, density, forecast = service.frame(str(scenario_id), t)
     if png:
         return png_response(density, cmap="magma")
-    return {"scenario_id": scenario_id, "t": t, "time_s": time_s, "index": index, "shape": density.shape,
-            "extent": forecast.extent, "max": float(density.max()), "values": density.ravel().tolist()}
+    return {
+        "scenario_id": scenario_id,
+        "t": t,
+        "time_s": time_s,
+        "index": index,
+        "shape": density.shape,
+        "extent": forecast.extent,
+        "max": float(density.max()),
+        "values": density.ravel().tolist(),
+    }

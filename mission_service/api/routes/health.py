@@ -15,12 +15,20 @@ async def healthz() -> dict:
     return {"status": "ok"}
 
 
-@router.get("/readyz", response_model=Readiness, summary="Readiness: storage and every worker process up",
-            responses={503: {"model": Readiness, "description": "not ready"}})
+@router.get(
+    "/readyz",
+    response_model=Readiness,
+    summary="Readiness: storage and every worker process up",
+    responses={503: {"model": Readiness, "description": "not ready"}},
+)
 def readyz(service: ServiceDep, response: Response) -> dict:
     storage, workers = service.ready()
     ready = storage and workers == service.pool.size
     if not ready:
         response.status_code = 503
-    return {"status": "ready" if ready else "not ready", "storage": storage, "workers": workers,
-            "workers_expected": service.pool.size}
+    return {
+        "status": "ready" if ready else "not ready",
+        "storage": storage,
+        "workers": workers,
+        "workers_expected": service.pool.size,
+    }

@@ -24,10 +24,17 @@ def _summary(scenario_id: str, belief: UncertaintyMap, meta: MapRow) -> dict:
     """The :class:`MapSummary` fields of a map."""
     total = belief.total()
     reduction = uncertainty_reduction_pct(meta.initial_total, total) if meta.initial_total > 0 else 0.0
-    return {"scenario_id": scenario_id, "version": meta.version,
-            "updated_at": datetime.fromtimestamp(meta.updated_at, UTC), "shape": belief.shape,
-            "extent": belief.extent, "total": total, "initial_total": meta.initial_total,
-            "reduction_pct": reduction, "peaks": len(belief.peaks)}
+    return {
+        "scenario_id": scenario_id,
+        "version": meta.version,
+        "updated_at": datetime.fromtimestamp(meta.updated_at, UTC),
+        "shape": belief.shape,
+        "extent": belief.extent,
+        "total": total,
+        "initial_total": meta.initial_total,
+        "reduction_pct": reduction,
+        "peaks": len(belief.peaks),
+    }
 
 
 @router.get("", response_model=MapPublic, summary="Read the uncertainty map V")
@@ -43,19 +50,28 @@ def replace_map(scenario_id: uuid.UUID, body: UncertaintyGrid, service: ServiceD
 
 
 @router.put("/file", response_model=MapSummary, summary="Replace V with an uploaded .npy grid (ny, nx)")
-def upload_map(scenario_id: uuid.UUID, file: Annotated[UploadFile, File(description=".npy, (ny, nx) float")],
-               service: ServiceDep) -> dict:
+def upload_map(
+    scenario_id: uuid.UUID, file: Annotated[UploadFile, File(description=".npy, (ny, nx) float")], service: ServiceDep
+) -> dict:
     try:
         grid = np.load(io.BytesIO(file.file.read()), allow_pickle=False)
     except (ValueError, OSError, EOFError) as exc:
         raise InputError(("body", "file"), f"not a readable .npy array ({exc})") from None
+    if not isinstance(grid, np.ndarray):
+        grid.close()
+        raise InputError(("body", "file"), "an .npz archive, not a single .npy array")
     if not (np.issubdtype(grid.dtype, np.floating) or np.issubdtype(grid.dtype, np.integer)):
         raise InputError(("body", "file"), f"the grid must be numeric, got dtype {grid.dtype}")
-    return _summary(str(scenario_id), *service.replace_map(str(scenario_id), grid.astype(float), field=("body", "file")))
+    return _summary(
+        str(scenario_id), *service.replace_map(str(scenario_id), grid.astype(float), field=("body", "file"))
+    )
 
 
-@router.post("/observations", response_model=MapSummary,
-             summary="Apply measurements: V <- prod_i (1 - m_i w_i) V, w_i the sensor footprint at (x_i, y_i)")
+@router.post(
+    "/observations",
+    response_model=MapSummary,
+    summary="Apply measurements: V <- prod_i (1 - m_i w_i) V, w_i the sensor footprint at (x_i, y_i)",
+)
 def apply_observations(scenario_id: uuid.UUID, body: ObservationBatch, service: ServiceDep) -> dict:
     positions = np.array([(o.x, o.y) for o in body.observations], dtype=float)
     visibility = np.array([o.visibility for o in body.observations], dtype=float)

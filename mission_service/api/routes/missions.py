@@ -32,22 +32,45 @@ def _download(text: str, media_type: str, filename: str) -> Response:
 @router.get("/missions", response_model=MissionsPublic, summary="Every drone's MAVLink mission items")
 def list_missions(plan_id: uuid.UUID, service: ServiceDep) -> dict:
     missions = service.missions(str(plan_id))
-    data = [{"plan_id": plan_id, "drone": d, "n_items": len(items),
-             "items": [mission_item_dict(i, it) for i, it in enumerate(items)]} for d, items in enumerate(missions)]
+    data = [
+        {
+            "plan_id": plan_id,
+            "drone": d,
+            "n_items": len(items),
+            "items": [mission_item_dict(i, it) for i, it in enumerate(items)],
+        }
+        for d, items in enumerate(missions)
+    ]
     return {"plan_id": plan_id, "data": data, "count": len(data)}
 
 
-@router.get("/missions/{drone}.plan", response_class=Response, summary="A drone's QGroundControl .plan file",
-            responses={200: {"content": {"application/json": {"schema": {"type": "object"}}},
-                             "description": "the .plan document, as a download"}})
+@router.get(
+    "/missions/{drone}.plan",
+    response_class=Response,
+    summary="A drone's QGroundControl .plan file",
+    responses={
+        200: {
+            "content": {"application/json": {"schema": {"type": "object"}}},
+            "description": "the .plan document, as a download",
+        }
+    },
+)
 def download_plan_file(plan_id: uuid.UUID, drone: Drone, service: ServiceDep) -> Response:
     text = plan_to_json(_mission(service, plan_id, drone), service.home(str(plan_id)))
     return _download(text, "application/json", f"plan-{plan_id}-drone-{drone}.plan")
 
 
-@router.get("/missions/{drone}.waypoints", response_class=Response, summary="A drone's QGC WPL 110 waypoints file",
-            responses={200: {"content": {"text/plain": {"schema": {"type": "string"}}},
-                             "description": "the waypoints file, as a download"}})
+@router.get(
+    "/missions/{drone}.waypoints",
+    response_class=Response,
+    summary="A drone's QGC WPL 110 waypoints file",
+    responses={
+        200: {
+            "content": {"text/plain": {"schema": {"type": "string"}}},
+            "description": "the waypoints file, as a download",
+        }
+    },
+)
 def download_waypoints(plan_id: uuid.UUID, drone: Drone, service: ServiceDep) -> Response:
     text = waypoints_to_text(_mission(service, plan_id, drone), service.home(str(plan_id)))
     return _download(text, "text/plain", f"plan-{plan_id}-drone-{drone}.waypoints")
@@ -56,14 +79,22 @@ def download_waypoints(plan_id: uuid.UUID, drone: Drone, service: ServiceDep) ->
 @router.get("/missions/{drone}", response_model=MissionPublic, summary="A drone's MAVLink mission items")
 def read_mission(plan_id: uuid.UUID, drone: Drone, service: ServiceDep) -> dict:
     items = _mission(service, plan_id, drone)
-    return {"plan_id": plan_id, "drone": drone, "n_items": len(items),
-            "items": [mission_item_dict(i, it) for i, it in enumerate(items)]}
+    return {
+        "plan_id": plan_id,
+        "drone": drone,
+        "n_items": len(items),
+        "items": [mission_item_dict(i, it) for i, it in enumerate(items)],
+    }
 
 
-@router.post("/upload", response_model=UploadPublic,
-             summary="Upload every drone's mission to its vehicle at once; a result per vehicle")
-def upload_missions(plan_id: uuid.UUID, service: ServiceDep,
-                    body: Annotated[UploadRequest | None, Body()] = None) -> dict:
+@router.post(
+    "/upload",
+    response_model=UploadPublic,
+    summary="Upload every drone's mission to its vehicle at once; a result per vehicle",
+)
+def upload_missions(
+    plan_id: uuid.UUID, service: ServiceDep, body: Annotated[UploadRequest | None, Body()] = None
+) -> dict:
     assignments = None
     if body is not None and body.assignments is not None:
         assignments = {a.drone: a.system_id for a in body.assignments}

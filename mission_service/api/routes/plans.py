@@ -15,16 +15,33 @@ from starlette.concurrency import run_in_threadpool
 
 from mission_service.api.deps import LimitDep, OffsetDep, ServiceDep
 from mission_service.api.errors import NOT_FOUND, UNAVAILABLE
-from mission_service.schemas import JobAccepted, PlanCreate, PlanPublic, PlansPublic
+from mission_service.schemas import JobAccepted, PlanCreate, PlanEvent, PlanPublic, PlansPublic
 from mission_service.service import MissionService, NotFound, plan_event
 from mission_service.storage import PlanRow
 
 router = APIRouter(prefix="/plans", tags=["plans"])
 
 KEEP_ALIVE_S = 15.0
-EVENTS_RESPONSE = {200: {"description": "Server-sent events, one per state change: `event:` the status, "
-                                        "`data:` a PlanEvent as JSON; the stream ends when the plan has finished",
-                         "content": {"text/event-stream": {"schema": {"type": "string"}}}}}
+EVENT_SCHEMA = {
+    "type": "object",
+    "required": ["data"],
+    "properties": {
+        "id": {"type": "string"},
+        "event": {"type": "string", "enum": ["queued", "running", "succeeded", "failed"]},
+        "data": {
+            "type": "string",
+            "contentMediaType": "application/json",
+            "contentSchema": PlanEvent.model_json_schema(),
+        },
+    },
+}
+EVENTS_RESPONSE = {
+    200: {
+        "description": "Server-sent events, one per state change: `event:` the status, "
+        "`data:` a PlanEvent as JSON; the stream ends when the plan has finished",
+        "content": {"text/event-stream": {"schema": EVENT_SCHEMA}},
+    }
+}
 
 
 def _time(value: float | None) -> datetime | None:
@@ -33,15 +50,27 @@ def _time(value: float | None) -> datetime | None:
 
 def plan_public(plan: PlanRow) -> dict:
     """The :class:`PlanPublic` fields of a stored plan."""
-    return {"id": plan.id, "scenario_id": plan.scenario_id, "status": plan.status, "stage": plan.stage,
-            "created_at": _time(plan.created_at), "started_at": _time(plan.started_at),
-            "finished_at": _time(plan.finished_at), "error": plan.error, "request": plan.request,
-            "result": plan.result}
+    return {
+        "id": plan.id,
+        "scenario_id": plan.scenario_id,
+        "status": plan.status,
+        "stage": plan.stage,
+        "created_at": _time(plan.created_at),
+        "started_at": _time(plan.started_at),
+        "finished_at": _time(plan.finished_at),
+        "error": plan.error,
+        "request": plan.request,
+        "result": plan.result,
+    }
 
 
-@router.post("", response_model=JobAccepted, status_code=status.HTTP_202_ACCEPTED,
-             responses={**NOT_FOUND, **UNAVAILABLE},
-             summary="Queue a plan: the EID at t on the current map, then the ergodic planner, in a worker")
+@router.post(
+    "",
+    response_model=JobAccepted,
+    status_code=status.HTTP_202_ACCEPTED,
+    responses={**NOT_FOUND, **UNAVAILABLE},
+    summary="Queue a plan: the EID at t on the current map, then the ergodic planner, in a worker",
+)
 def create_plan(body: PlanCreate, service: ServiceDep, response: Response) -> dict:
     plan = service.submit_plan(body)
     location = f"/plans/{plan.id}"
@@ -50,20 +79,32 @@ def create_plan(body: PlanCreate, service: ServiceDep, response: Response) -> di
 
 
 @router.get("", response_model=PlansPublic, summary="List plans, oldest first")
-def list_plans(service: ServiceDep, offset: OffsetDep = 0, limit: LimitDep = 100,
-               scenario_id: Annotated[uuid.UUID | None, Query(description="only this scenario's")] = None) -> dict:
+def list_plans(
+    service: ServiceDep,
+    offset: OffsetDep = 0,
+    limit: LimitDep = 100,
+    scenario_id: Annotated[uuid.UUID | None, Query(description="only this scenario's")] = None,
+) -> dict:
     rows, count = service.plans(None if scenario_id is None else str(scenario_id), offset, limit)
     return {"data": [plan_public(p) for p in rows], "count": count}
 
 
-@router.get("/{plan_id}", response_model=PlanPublic, responses=NOT_FOUND,
-            summary="Read a plan: status, trajectories, ergodic metric, solver statistics")
+@router.get(
+    "/{plan_id}",
+    response_model=PlanPublic,
+    responses=NOT_FOUND,
+    summary="Read a plan: status, trajectories, ergodic metric, solver statistics",
+)
 def read_plan(plan_id: uuid.UUID, service: ServiceDep) -> dict:
     return plan_public(service.plan(str(plan_id)))
 
 
-@router.delete("/{plan_id}", status_code=status.HTTP_204_NO_CONTENT, responses=NOT_FOUND,
-               summary="Delete a plan (a running job is stopped)")
+@router.delete(
+    "/{plan_id}",
+    status_code=status.HTTP_204_NO_CONTENT,
+    responses=NOT_FOUND,
+    summary="Delete a plan (a running job is stopped)",
+)
 def delete_plan(plan_id: uuid.UUID, service: ServiceDep) -> Response:
     service.delete_plan(str(plan_id))
     return Response(status_code=status.HTTP_204_NO_CONTENT)
@@ -102,9 +143,16 @@ async def _stream(service: MissionService, plan_id: str, request: Request) -> As
                 return
 
 
-@router.get("/{plan_id}/events", response_class=StreamingResponse, responses={**EVENTS_RESPONSE, **NOT_FOUND},
-            summary="Server-sent events of the plan's progress until it has finished")
+@router.get(
+    "/{plan_id}/events",
+    response_class=StreamingResponse,
+    responses={**EVENTS_RESPONSE, **NOT_FOUND},
+    summary="Server-sent events of the plan's progress until it has finished",
+)
 async def plan_events(plan_id: uuid.UUID, service: ServiceDep, request: Request) -> StreamingResponse:
     await run_in_threadpool(service.plan, str(plan_id))
-    return StreamingResponse(_stream(service, str(plan_id), request), media_type="text/event-stream",
-                             headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"})
+    return StreamingResponse(
+        _stream(service, str(plan_id), request),
+        media_type="text/event-stream",
+        headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"},
+    )

@@ -20,10 +20,19 @@ def scenario_public(row: ScenarioRow) -> dict:
     spec = row.spec
     (lx, ly), (ny, nx) = spec["extent"], spec["shape"]
     return {
-        "id": row.id, "name": row.name, "created_at": datetime.fromtimestamp(row.created_at, UTC),
-        "extent": spec["extent"], "shape": spec["shape"], "cell_size": (lx / nx, ly / ny), "home": spec["home"],
-        "targets": spec["targets"], "fires": spec["fires"], "starts": spec["starts"], "sensor": spec["sensor"],
-        "seed": spec["seed"], "n_drones": len(spec["starts"]),
+        "id": row.id,
+        "name": row.name,
+        "created_at": datetime.fromtimestamp(row.created_at, UTC),
+        "extent": spec["extent"],
+        "shape": spec["shape"],
+        "cell_size": (lx / nx, ly / ny),
+        "home": spec["home"],
+        "targets": spec["targets"],
+        "fires": spec["fires"],
+        "starts": spec["starts"],
+        "sensor": spec["sensor"],
+        "seed": spec["seed"],
+        "n_drones": len(spec["starts"]),
     }
 
 
@@ -32,14 +41,22 @@ def _created(row: ScenarioRow, response: Response) -> dict:
     return scenario_public(row)
 
 
-@router.post("", response_model=ScenarioPublic, status_code=status.HTTP_201_CREATED,
-             summary="Create a scenario from its description")
+@router.post(
+    "",
+    response_model=ScenarioPublic,
+    status_code=status.HTTP_201_CREATED,
+    summary="Create a scenario from its description",
+)
 def create_scenario(body: ScenarioCreate, service: ServiceDep, response: Response) -> dict:
     return _created(service.create_scenario(body), response)
 
 
-@router.post("/generate", response_model=ScenarioPublic, status_code=status.HTTP_201_CREATED,
-             summary="Create a random scenario from a seed (sim.world.generate_scenario)")
+@router.post(
+    "/generate",
+    response_model=ScenarioPublic,
+    status_code=status.HTTP_201_CREATED,
+    summary="Create a random scenario from a seed (sim.world.generate_scenario)",
+)
 def generate_scenario(body: ScenarioGenerate, service: ServiceDep, response: Response) -> dict:
     return _created(service.generate_scenario(body), response)
 
@@ -55,8 +72,12 @@ def read_scenario(scenario_id: uuid.UUID, service: ServiceDep) -> dict:
     return scenario_public(service.scenario(str(scenario_id)))
 
 
-@router.delete("/{scenario_id}", status_code=status.HTTP_204_NO_CONTENT, responses=NOT_FOUND,
-               summary="Delete a scenario with its map, forecast and plans")
+@router.delete(
+    "/{scenario_id}",
+    status_code=status.HTTP_204_NO_CONTENT,
+    responses=NOT_FOUND,
+    summary="Delete a scenario with its map, forecast and plans",
+)
 def delete_scenario(scenario_id: uuid.UUID, service: ServiceDep) -> Response:
     service.delete_scenario(str(scenario_id))
     return Response(status_code=status.HTTP_204_NO_CONTENT)

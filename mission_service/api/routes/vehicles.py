@@ -20,13 +20,24 @@ SystemId = Annotated[int, Path(ge=1, le=254, description="MAVLink system id")]
 
 def vehicle_public(service: MissionService, row: VehicleRow) -> dict:
     """The :class:`VehiclePublic` fields of a vehicle, with its live status."""
-    return {"system_id": row.system_id, "address": row.address, "name": row.name, "scenario_id": row.scenario_id,
-            "drone": row.drone, "created_at": datetime.fromtimestamp(row.created_at, UTC),
-            "status": service.vehicle_status(row)}
+    return {
+        "system_id": row.system_id,
+        "address": row.address,
+        "name": row.name,
+        "scenario_id": row.scenario_id,
+        "drone": row.drone,
+        "created_at": datetime.fromtimestamp(row.created_at, UTC),
+        "status": service.vehicle_status(row),
+    }
 
 
-@router.post("", response_model=VehiclePublic, status_code=status.HTTP_201_CREATED, responses=CONFLICT,
-             summary="Register a MAVLink vehicle (UDP endpoint on loopback, system id)")
+@router.post(
+    "",
+    response_model=VehiclePublic,
+    status_code=status.HTTP_201_CREATED,
+    responses=CONFLICT,
+    summary="Register a MAVLink vehicle (UDP endpoint on loopback, system id)",
+)
 def register_vehicle(body: VehicleCreate, service: ServiceDep, response: Response) -> dict:
     row = service.register_vehicle(body)
     response.headers["Location"] = f"/vehicles/{row.system_id}"
@@ -44,8 +55,7 @@ def read_vehicle(system_id: SystemId, service: ServiceDep) -> dict:
     return vehicle_public(service, service.vehicle(system_id))
 
 
-@router.delete("/{system_id}", status_code=status.HTTP_204_NO_CONTENT, responses=NOT_FOUND,
-               summary="Forget a vehicle")
+@router.delete("/{system_id}", status_code=status.HTTP_204_NO_CONTENT, responses=NOT_FOUND, summary="Forget a vehicle")
 def delete_vehicle(system_id: SystemId, service: ServiceDep) -> Response:
     service.remove_vehicle(system_id)
     return Response(status_code=status.HTTP_204_NO_CONTENT)
