@@ -389,9 +389,12 @@ class PlanResult(Model):
     ergodic_metric_unit: float = Field(description="the same on the unit square (scale free)")
     cost: float
     iterations: int
-    solver_seconds: float
+    solver_seconds: float = Field(description="IPOPT's solve, wall seconds")
     solver_status: str
-    eid_seconds: float
+    eid_seconds: float = Field(description="computing the EID, wall seconds")
+    plan_seconds: float | None = Field(
+        default=None, description="the whole planner call (set-up, solve, metric), wall s"
+    )
     frame_time_s: float | None
 
 

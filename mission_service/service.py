@@ -182,6 +182,7 @@ class MissionService:
     def start(self, loop: asyncio.AbstractEventLoop) -> None:
         """Fail jobs a previous run left unfinished, reconnect vehicles, start the workers."""
         self.events.bind(loop)
+        self.storage.start_checkpoints()
         with self.storage.session() as s:
             s.fail_unfinished(RESTART_REASON)
             for row in s.list_vehicles():
@@ -196,6 +197,7 @@ class MissionService:
         with self.storage.session() as s:
             s.fail_unfinished(STOP_REASON)
         self.fleet.close()
+        self.storage.close()
 
     def ready(self) -> tuple[bool, int]:
         """(storage answers, worker processes up)."""

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import sqlite3
+import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -461,24 +462,60 @@ class Session:
 
 
 class Storage:
-    """The database file: creates its schema and hands out sessions."""
+    """The database file: creates its schema and hands out sessions.
 
-    def __init__(self, path: Path) -> None:
+    One connection stays open while the storage is: without it, closing a session's
+    connection would be closing the last one, and SQLite would checkpoint the WAL into
+    the database file each time (15 ms of a 20 ms request here). Commits never
+    checkpoint either (each connection has ``wal_autocheckpoint = 0``): a background
+    thread does it every ``checkpoint_interval_s``, so no request waits for the copy
+    and its fsync.
+    """
+
+    def __init__(self, path: Path, *, checkpoint_interval_s: float = 1.0) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._interval = checkpoint_interval_s
+        self._stop = threading.Event()
+        self._checkpointer: threading.Thread | None = None
+        self._anchor = self.connect()
+        self._anchor.execute("PRAGMA journal_mode = WAL")
+        version = self._anchor.execute("PRAGMA user_version").fetchone()[0]
+        if version not in (0, SCHEMA_VERSION):
+            self._anchor.close()
+            raise RuntimeError(f"{self.path}: schema version {version}, this service knows {SCHEMA_VERSION}")
+        self._anchor.executescript(_SCHEMA)
+        self._anchor.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
+
+    def start_checkpoints(self) -> None:
+        """Start the background thread that checkpoints the WAL."""
+        if self._checkpointer is None:
+            self._checkpointer = threading.Thread(target=self._checkpoint_loop, name="sqlite-checkpoint", daemon=True)
+            self._checkpointer.start()
+
+    def _checkpoint_loop(self) -> None:
+        while not self._stop.wait(self._interval):
+            self.checkpoint()
+
+    def checkpoint(self) -> None:
+        """Copy committed WAL pages into the database file, without blocking readers or writers."""
         with self.session() as s:
-            s.conn.execute("PRAGMA journal_mode = WAL")
-            version = s.conn.execute("PRAGMA user_version").fetchone()[0]
-            if version not in (0, SCHEMA_VERSION):
-                raise RuntimeError(f"{self.path}: schema version {version}, this service knows {SCHEMA_VERSION}")
-            s.conn.executescript(_SCHEMA)
-            s.conn.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
+            s.conn.execute("PRAGMA wal_checkpoint(PASSIVE)")
+
+    def close(self) -> None:
+        """Stop the checkpoints, checkpoint once more and close the kept connection."""
+        self._stop.set()
+        if self._checkpointer is not None:
+            self._checkpointer.join(timeout=10.0)
+        self.checkpoint()
+        self._anchor.close()
 
     def connect(self) -> sqlite3.Connection:
         """A new connection in autocommit mode (transactions are explicit), foreign keys on."""
         conn = sqlite3.connect(self.path, timeout=30.0, isolation_level=None, check_same_thread=False)
         conn.execute("PRAGMA foreign_keys = ON")
         conn.execute("PRAGMA synchronous = NORMAL")
+        conn.execute("PRAGMA wal_autocheckpoint = 0")
         return conn
 
     @contextmanager

@@ -36,7 +36,9 @@ def solve_plan(payload: dict[str, Any], report: Report) -> dict[str, Any]:
     eid_seconds = time.perf_counter() - began
     report({"stage": "solving"})
     extent = tuple(payload["extent"])
+    began = time.perf_counter()
     plan = plan_ergodic(phi, payload["starts"], extent, PlannerConfig(**payload["config"]))
+    plan_seconds = time.perf_counter() - began
     numbers = {
         "ergodic_metric": plan.ergodic_metric,
         "ergodic_metric_unit": plan.ergodic_metric_unit,
@@ -53,6 +55,7 @@ def solve_plan(payload: dict[str, Any], report: Report) -> dict[str, Any]:
         "solver_seconds": float(plan.seconds),
         "solver_status": plan.status,
         "eid_seconds": eid_seconds,
+        "plan_seconds": plan_seconds,
         "frame_time_s": payload["frame_time_s"],
     }
 

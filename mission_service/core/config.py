@@ -75,7 +75,7 @@ class Settings(BaseSettings):
     auth: bool = True
     protect_reads: bool = False
     workers: int = Field(default=2, ge=1, le=32)
-    worker_nice: int = Field(default=5, ge=0, le=19)
+    worker_nice: int = Field(default=10, ge=0, le=19)
     max_body_bytes: int = Field(default=64 * 2**20, ge=1024)
     max_upload_cells: int = Field(default=20_000_000, ge=64)
     mavlink_timeout_s: float = Field(default=1.5, gt=0, le=60)
