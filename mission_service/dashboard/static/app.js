@@ -14,6 +14,7 @@ const RECONNECT_MS = 1000;
 const EID_OF_METHOD = { "ergodic-shannon": "shannon", "ergodic-mask": "mask", "ergodic-baseline": "baseline" };
 const DEFAULT_EID = "shannon";
 const COLORMAPS = { uncertainty: "viridis", smoke: "magma", eid: "viridis" };
+const VALUE_NAMES = { uncertainty: "V", smoke: "smoke", eid: "EID" };
 
 const $ = (id) => document.getElementById(id);
 const ui = {
@@ -248,11 +249,12 @@ function adoptDrones(drones) {
   }
 }
 
-/** Take the server's view of the followed run (its series only when we have none yet). */
+/** Take the server's view of the followed run; its series fills in before the events' first point. */
 function adoptRun(run) {
   state.run = run;
   adoptDrones(run.drones);
-  if (!state.series.length) state.series = run.total_uncertainty.map(([t, v]) => [t, v]);
+  const first = state.series[0]?.[0] ?? Infinity;
+  state.series = [...run.total_uncertainty.filter(([t]) => t < first), ...state.series];
   scheduleRender();
 }
 
@@ -300,6 +302,7 @@ function unfollow() {
   state.run = null;
   state.drones = new Map();
   state.series = [];
+  ui.run.value = "";
   chooseScenario();
 }
 
@@ -326,7 +329,8 @@ function onEvent(name, data) {
     run.sim_time_s = data.sim_time_s;
     if (run.state === "starting") run.state = "running";
     const last = state.series.at(-1);
-    if (!last || data.sim_time_s > last[0]) state.series.push([data.sim_time_s, data.total_uncertainty]);
+    const fresh = !last || data.sim_time_s > last[0];
+    if (data.total_uncertainty != null && fresh) state.series.push([data.sim_time_s, data.total_uncertainty]);
     for (const d of data.drones) {
       const drone = state.drones.get(String(d.id));
       if (!drone) continue;
@@ -413,7 +417,7 @@ function hover(event) {
   const where = formatLatLon(localToLatLon(point.x, point.y, homeOf(state.run?.home ?? shown.home)));
   const value = mapView.valueAt(point.x, point.y);
   ui.hover.textContent = `x ${point.x.toFixed(1)} m, y ${point.y.toFixed(1)} m; ${where}` +
-    (value == null ? "" : `; ${layer()} ${value.toPrecision(3)}`);
+    (value == null ? "" : `; ${VALUE_NAMES[layer()]} ${value.toPrecision(3)}`);
 }
 
 // -- start -----------------------------------------------------------------------------------
@@ -429,7 +433,7 @@ async function main() {
   });
   ui.runForm.addEventListener("submit", startRun);
   ui.stop.addEventListener("click", stopRun);
-  ui.scenario.addEventListener("change", chooseScenario);
+  ui.scenario.addEventListener("change", () => (state.run ? unfollow() : chooseScenario()));
   ui.method.addEventListener("change", () => layer() === "eid" && refreshLayers());
   ui.run.addEventListener("change", chooseRun);
   for (const input of document.querySelectorAll('input[name="layer"]')) input.addEventListener("change", () => {

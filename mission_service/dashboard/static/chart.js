@@ -5,7 +5,7 @@ const TICKS = 4;
 
 function label(value) {
   if (value === 0) return "0";
-  return Math.abs(value) >= 1000 || Math.abs(value) < 0.01 ? value.toExponential(1) : value.toPrecision(3);
+  return Math.abs(value) >= 1000 || Math.abs(value) < 0.01 ? value.toExponential(1) : String(Number(value.toPrecision(3)));
 }
 
 export class Chart {
