@@ -39,7 +39,7 @@ from sim.world import generate_scenario, scenario_smoke
 
 REPEATS = 15
 PLAN_REPEATS = 8
-HEALTH_REQUESTS = 400
+HEALTH_REQUESTS = 2000
 
 
 def start_server(data_dir: str, token: str) -> tuple[subprocess.Popen, str]:

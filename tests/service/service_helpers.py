@@ -39,6 +39,15 @@ def child_pids(pid: int) -> list[int]:
     return children
 
 
+def alive(pid: int) -> bool:
+    """Whether process ``pid`` exists and is not a zombie."""
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (OSError, IndexError):
+        return False
+    return state not in ("Z", "X")
+
+
 class Server:
     """``mission-service serve --port 0`` as a subprocess, with settings from ``env``."""
 

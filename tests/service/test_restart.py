@@ -9,7 +9,7 @@ import time
 
 import httpx
 import numpy as np
-from service_helpers import Server, wait_plan
+from service_helpers import Server, alive, child_pids, wait_plan
 
 HEAVY = {"starts": [[10.0 * i, 5.0] for i in range(10)], "horizon": 100, "modes": 8, "max_iter": 3000}
 
@@ -61,7 +61,10 @@ def test_restart_keeps_everything_and_fails_interrupted_jobs(tmp_path):
             )
             before = _snapshot(api, sid, done)
             stopped = _running(api, sid)
+        workers = child_pids(srv.process.pid)
+        assert len(workers) >= 2
         assert srv.stop() in (0, -signal.SIGTERM)  # uvicorn re-raises the signal after its graceful stop
+        assert not [pid for pid in workers if alive(pid)]  # the stop ended its workers
 
         srv.start()
         with srv.client() as api:
