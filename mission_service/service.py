@@ -35,7 +35,7 @@ import numpy as np
 from mission_service import schemas
 from mission_service.core.config import Settings
 from mission_service.fleet import Fleet
-from mission_service.jobs import WorkerPool
+from mission_service.jobs import JobError, WorkerPool
 from mission_service.planning.belief import UncertaintyMap
 from mission_service.planning.eid import compute_eid, normalise
 from mission_service.planning.optimizer import PlannerConfig
@@ -468,7 +468,12 @@ class MissionService:
             self._require_scenario(s, scenario_id)
             s.start_forecast_job(scenario_id, job_id, tuple(row.spec["extent"]))
             forecast = s.get_forecast(scenario_id)
-        future = self.pool.submit(simulate_smoke, payload, job_id=job_id)
+        try:
+            future = self.pool.submit(simulate_smoke, payload, job_id=job_id)
+        except JobError as exc:
+            with self.storage.session() as s:
+                s.fail_forecast_job(scenario_id, job_id, str(exc))
+            raise
         future.add_done_callback(lambda f: self._forecast_updates.submit(self._forecast_done, scenario_id, job_id, f))
         assert forecast is not None
         return forecast
@@ -570,12 +575,17 @@ class MissionService:
                 "max_iter": config.max_iter,
             },
         }
-        future = self.pool.submit(
-            solve_plan,
-            payload,
-            job_id=plan_id,
-            on_event=lambda event: self._plan_updates.submit(self._plan_progress, plan_id, event),
-        )
+        try:
+            future = self.pool.submit(
+                solve_plan,
+                payload,
+                job_id=plan_id,
+                on_event=lambda event: self._plan_updates.submit(self._plan_progress, plan_id, event),
+            )
+        except JobError as exc:
+            with self.storage.session() as s:
+                s.update_plan(plan_id, status="failed", error=str(exc), finished_at=time.time())
+            raise
         future.add_done_callback(lambda f: self._plan_updates.submit(self._plan_done, plan_id, f))
         self.events.publish(plan_event(plan))
         return plan

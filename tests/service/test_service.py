@@ -12,6 +12,7 @@ from service_helpers import HOME
 
 from mission_service import schemas
 from mission_service.core.config import Settings
+from mission_service.jobs import JobError
 from mission_service.planning.belief import UncertaintyMap, gaussian_peak
 from mission_service.planning.eid import compute_eid
 from mission_service.service import InputError, MissionService, NotFound
@@ -79,3 +80,14 @@ def test_a_failed_plan_is_returned_not_raised(service):
     assert plan.status == "failed" and "IPOPT" in plan.error
     with pytest.raises(NotFound):
         svc.plan("00000000-0000-4000-8000-000000000000")
+
+
+def test_a_plan_the_closed_pool_cannot_take_fails_at_once(tmp_path):
+    svc = MissionService(Settings(data_dir=tmp_path, auth=False, workers=1))
+    row = svc.generate_scenario(schemas.ScenarioGenerate(seed=2, n_drones=1, side=20, n_targets=1))
+    svc.pool.close()
+    with pytest.raises(JobError):
+        svc.submit_plan(schemas.PlanCreate(scenario_id=row.id))
+    plans, count = svc.plans(row.id, 0, 10)
+    assert count == 1 and plans[0].status == "failed" and "closed" in plans[0].error
+    svc.close()
