@@ -88,11 +88,6 @@ class Fleet:
         self._heartbeats: dict[int, float] = {}
         self._station = GroundStation(timing=timing)
 
-    @property
-    def address(self) -> tuple[str, int]:
-        """The ground station's own UDP (host, port)."""
-        return self._station.address
-
     def add(self, system_id: int, address: tuple[str, int]) -> None:
         """Start talking to vehicle ``system_id`` at ``address``; ValueError if it is known."""
         with self._lock:

@@ -129,11 +129,6 @@ class WorkerPool:
         """Workers that are up and have imported their modules."""
         return sum(1 for w in self._workers if w.ready and w.process.is_alive())
 
-    @property
-    def busy_workers(self) -> int:
-        """Workers running a job now."""
-        return sum(1 for w in self._workers if w.job is not None)
-
     def submit(self, fn: Task, payload: Any, *, on_event: Report | None = None, job_id: str | None = None) -> Future:
         """Queue ``fn(payload, report)``; the future gives its result or a :class:`JobError`.
 

@@ -6,17 +6,12 @@ from typing import Annotated
 
 from fastapi import Depends, Header, Query, Request
 
-from mission_service.core.config import Settings
 from mission_service.service import MissionService
 
 
 def get_service(request: Request) -> MissionService:
     """The app's :class:`MissionService` (made in the lifespan)."""
     return request.app.state.service
-
-
-def get_settings(request: Request) -> Settings:
-    return request.app.state.settings
 
 
 def wants_png(accept: Annotated[str | None, Header(description="image/png for a picture, else JSON")] = None) -> bool:
@@ -41,7 +36,6 @@ def wants_png(accept: Annotated[str | None, Header(description="image/png for a 
 
 
 ServiceDep = Annotated[MissionService, Depends(get_service)]
-SettingsDep = Annotated[Settings, Depends(get_settings)]
 PngDep = Annotated[bool, Depends(wants_png)]
 OffsetDep = Annotated[int, Query(ge=0, le=10**9, description="items to skip")]
 LimitDep = Annotated[int, Query(ge=1, le=1000, description="items to return at most")]
