@@ -28,6 +28,7 @@ from mission_service.planning.belief import UncertaintyMap
 from protocols.zenoh.messages import Observation
 from protocols.zenoh.session import free_tcp_endpoint
 from sim.sensor import Sensor
+from _tables import print_table
 
 SCENARIO = "bench"
 
@@ -86,15 +87,6 @@ def run(drones: int, rate: float, seconds: float, count: int | None = None) -> d
         "loss %": f"{100.0 * (sent - unique) / sent:.3f}", "applied/s": f"{len(applied_at) / span:.0f}",
         "max backlog": backlog, "malformed": stats.malformed, "seconds": f"{span:.1f}",
     }
-
-
-def print_table(rows: list[dict], title: str) -> None:
-    print(f"\n{title}")
-    keys = list(rows[0])
-    print("| " + " | ".join(keys) + " |")
-    print("|" + "---|" * len(keys))
-    for row in rows:
-        print("| " + " | ".join(str(row[k]) for k in keys) + " |")
 
 
 def main() -> None:

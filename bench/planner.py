@@ -17,6 +17,7 @@ from mission_service.planning.eid import compute_eid, normalise
 from mission_service.planning.episode import EpisodeConfig, run_episode
 from mission_service.planning.optimizer import PlannerConfig, plan_ergodic, shift_plan
 from sim.world import generate_scenario, scenario_smoke
+from _tables import print_table
 
 
 def _phi(seed: int, drones: int) -> tuple[np.ndarray, np.ndarray, tuple[float, float]]:
@@ -50,16 +51,6 @@ def replan(drones: int, horizon: int, modes: int, seeds: range) -> dict:
         "cold s": med(cold, 0), "cold it": med(cold, 1), "cold metric": med(cold, 2),
         "warm s": med(warm, 0), "warm it": med(warm, 1), "warm metric": med(warm, 2),
     }
-
-
-def print_table(rows: list[dict], title: str) -> None:
-    print(f"\n{title}")
-    keys = list(rows[0])
-    print("| " + " | ".join(keys) + " |")
-    print("|" + "---|" * len(keys))
-    for row in rows:
-        cells = [f"{v:.3g}" if isinstance(v, float) else str(v) for v in row.values()]
-        print("| " + " | ".join(cells) + " |")
 
 
 def eid_timings(repeats: int = 50) -> list[dict]:

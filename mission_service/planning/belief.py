@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mission_service.planning._validate import check_grid
 from sim.world import Scenario, Target, cell_centres
 
 
@@ -28,15 +29,6 @@ def gaussian_peak(
     gx = np.exp(-0.5 * ((x - centre[0]) / sigma) ** 2)
     gy = np.exp(-0.5 * ((y - centre[1]) / sigma) ** 2)
     return height * gy[:, None] * gx[None, :]
-
-
-def _check_grid(name: str, grid: np.ndarray) -> None:
-    if grid.ndim != 2:
-        raise ValueError(f"{name} must be a 2-D grid (ny, nx), got shape {grid.shape}")
-    if not np.all(np.isfinite(grid)):
-        raise ValueError(f"{name} must contain only finite values")
-    if np.any(grid < 0):
-        raise ValueError(f"{name} must be nonnegative")
 
 
 @dataclass
@@ -67,7 +59,7 @@ class UncertaintyMap:
         if self.layers.ndim != 3 or len(self.layers) < 1:
             raise ValueError(f"layers must have shape (P + 1, ny, nx), got {self.layers.shape}")
         for i, layer in enumerate(self.layers):
-            _check_grid(f"layers[{i}]", layer)
+            check_grid(f"layers[{i}]", layer)
         if self.peaks.shape != (len(self.layers) - 1, 2):
             raise ValueError(f"peaks must have shape ({len(self.layers) - 1}, 2), got {self.peaks.shape}")
         if not (np.all(np.isfinite(self.peaks)) and np.all(self.peaks > 0)):
@@ -76,8 +68,7 @@ class UncertaintyMap:
     @classmethod
     def from_grid(cls, grid: np.ndarray, extent: tuple[float, float]) -> UncertaintyMap:
         """A map from a given grid (ny, nx), indexed [y, x], with no target peaks."""
-        grid = np.asarray(grid, dtype=float)
-        _check_grid("grid", grid)
+        grid = check_grid("grid", grid)
         return cls(layers=grid[None].copy(), extent=extent, peaks=np.zeros((0, 2)))
 
     @classmethod
@@ -88,8 +79,7 @@ class UncertaintyMap:
         extent: tuple[float, float],
     ) -> UncertaintyMap:
         """The sum of the targets' Gaussian peaks plus a background grid (ny, nx)."""
-        background = np.asarray(background, dtype=float)
-        _check_grid("background", background)
+        background = check_grid("background", background)
         shape = background.shape
         layers = [gaussian_peak(t.position, t.peak, t.sigma, extent, shape) for t in targets]
         layers.append(background)

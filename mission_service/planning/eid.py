@@ -18,6 +18,7 @@ from typing import Literal
 import numpy as np
 from scipy.ndimage import gaussian_filter
 
+from mission_service.planning._validate import check_grid
 from sim.sensor import visibility
 
 EIDMethod = Literal["baseline", "mask", "shannon"]
@@ -27,34 +28,23 @@ EID_CUTOFF = 0.25
 """Cutoff density the authors' code uses for the sensor-performance map of the EIDs."""
 
 
-def _check(name: str, grid: np.ndarray) -> np.ndarray:
-    grid = np.asarray(grid, dtype=float)
-    if grid.ndim != 2:
-        raise ValueError(f"{name} must be a 2-D grid (ny, nx), got shape {grid.shape}")
-    if not np.all(np.isfinite(grid)):
-        raise ValueError(f"{name} must contain only finite values")
-    if np.any(grid < 0):
-        raise ValueError(f"{name} must be nonnegative")
-    return grid
-
-
 def sensor_performance(density: np.ndarray, *, cutoff: float = EID_CUTOFF, normalise: bool = True) -> np.ndarray:
     """The sensor-performance map M (ny, nx) in [0, 1] of a smoke frame.
 
     The paper's visibility model with the EIDs' cutoff (0.25 of the normalised density in the
     authors' code); ``normalise`` divides the frame by its maximum first.
     """
-    return visibility(_check("density", density), cutoff, normalise=normalise)
+    return visibility(check_grid("density", density), cutoff, normalise=normalise)
 
 
 def baseline_eid(v: np.ndarray, m: np.ndarray | None = None) -> np.ndarray:
     """The baseline EID: V itself (ny, nx); ``m`` is accepted and ignored."""
-    return _check("v", v).copy()
+    return check_grid("v", v).copy()
 
 
 def mask_eid(v: np.ndarray, m: np.ndarray) -> np.ndarray:
     """The smoke-mask EID Phi_1 = V * M (pointwise), (ny, nx)."""
-    v, m = _check("v", v), _check("m", m)
+    v, m = check_grid("v", v), check_grid("m", m)
     if v.shape != m.shape:
         raise ValueError(f"v and m must have the same shape, got {v.shape} and {m.shape}")
     return v * m
@@ -106,7 +96,7 @@ def shannon_eid(
     >>> bool(shannon_eid(v, clear).mean() > shannon_eid(v, smoky).mean())
     True
     """
-    v, m = _check("v", v), _check("m", m)
+    v, m = check_grid("v", v), check_grid("m", m)
     if v.shape != m.shape:
         raise ValueError(f"v and m must have the same shape, got {v.shape} and {m.shape}")
     if convention not in ("occlusion", "literal"):
@@ -154,7 +144,7 @@ def compute_eid(
     ``density`` (ny, nx) is turned into the sensor-performance map with ``cutoff``; None
     means clear air (M = 1). ``shannon_options`` go to :func:`shannon_eid`.
     """
-    v = _check("v", v)
+    v = check_grid("v", v)
     if density is None:
         m = np.ones_like(v)
     else:
@@ -172,7 +162,7 @@ def compute_eid(
 
 def normalise(eid: np.ndarray) -> np.ndarray:
     """The EID as a probability grid (ny, nx) summing to 1; a zero EID becomes uniform."""
-    eid = _check("eid", eid)
+    eid = check_grid("eid", eid)
     total = eid.sum()
     if total <= 0:
         return np.full_like(eid, 1.0 / eid.size)

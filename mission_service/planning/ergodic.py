@@ -19,6 +19,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.fft import dctn
 
+from mission_service.planning._validate import check_grid
+
 SPACE_DIM = 2
 
 
@@ -84,25 +86,12 @@ class Basis:
         phi is normalised to a probability over the cells, sampled at cell centres, so
         phi_k = sum_cells p F_k(cell centre): a type-II DCT of p.
         """
-        p = _check_distribution(phi)
+        p = check_grid("phi", phi, positive_sum=True)
         ny, nx = p.shape
         if ny < self.n_modes or nx < self.n_modes:
             raise ValueError(f"phi of shape {p.shape} cannot resolve {self.n_modes} modes per axis")
         d = dctn(p / p.sum(), type=2)[: self.n_modes, : self.n_modes] / 4.0
         return d / self.norms
-
-
-def _check_distribution(phi: np.ndarray) -> np.ndarray:
-    p = np.asarray(phi, dtype=float)
-    if p.ndim != 2:
-        raise ValueError(f"phi must be a 2-D grid (ny, nx), got shape {p.shape}")
-    if not np.all(np.isfinite(p)):
-        raise ValueError("phi must contain only finite values")
-    if np.any(p < 0):
-        raise ValueError("phi must be nonnegative")
-    if p.sum() <= 0:
-        raise ValueError("phi must have a positive sum")
-    return p
 
 
 def _check_trajectories(trajectories: np.ndarray) -> np.ndarray:

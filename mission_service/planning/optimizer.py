@@ -33,6 +33,7 @@ from typing import Literal
 import casadi as ca
 import numpy as np
 
+from mission_service.planning._validate import check_grid
 from mission_service.planning.ergodic import Basis, ergodic_metric, unit_metric
 
 Dynamics = Literal["single", "double"]
@@ -234,11 +235,7 @@ def _build(n_agents: int, horizon: int, n_modes: int, dynamics: str, aspect: tup
 
 
 def _check_inputs(phi: np.ndarray, starts: np.ndarray, extent: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
-    phi = np.asarray(phi, dtype=float)
-    if phi.ndim != 2:
-        raise ValueError(f"phi must be a 2-D grid (ny, nx), got shape {phi.shape}")
-    if not np.all(np.isfinite(phi)) or np.any(phi < 0) or phi.sum() <= 0:
-        raise ValueError("phi must be finite, nonnegative and not all zero")
+    phi = check_grid("phi", phi, positive_sum=True)
     if len(extent) != 2 or min(extent) <= 0 or not np.all(np.isfinite(extent)):
         raise ValueError(f"extent must be two positive lengths, got {extent}")
     starts = np.asarray(starts, dtype=float)
