@@ -184,10 +184,10 @@ class ObservationIngest:
         session, put = self._session, self._raw.put
 
         def on_sample(sample: zenoh.Sample) -> None:
-            put((str(sample.key_expr), sample.payload.to_bytes()))
+            put((str(sample.key_expr), sample.payload.to_bytes(), time.monotonic()))
 
         def on_token(sample: zenoh.Sample) -> None:
-            put((_LIVELINESS, (str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT)))
+            put((_LIVELINESS, (str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT), time.monotonic()))
 
         for channel in keys.DRONE_CHANNELS:
             self._handles.append(session.declare_subscriber(keys.drone_channels_selector(self.scenario, channel), on_sample))
@@ -301,7 +301,7 @@ class ObservationIngest:
     def _run(self) -> None:
         while not self._stop.is_set():
             try:
-                key, payload = self._raw.get(timeout=0.1)
+                key, payload, received = self._raw.get(timeout=0.1)
             except queue.Empty:
                 continue
             with self._changed:
@@ -309,7 +309,7 @@ class ObservationIngest:
                 if key == _LIVELINESS:
                     self._on_token(*payload)
                 else:
-                    self._on_sample(key, payload)
+                    self._on_sample(key, payload, received)
                 self._changed.notify_all()
 
     def _count(self, **increments: int) -> None:
@@ -349,7 +349,7 @@ class ObservationIngest:
             return False
         return True
 
-    def _on_sample(self, key: str, payload: bytes) -> None:
+    def _on_sample(self, key: str, payload: bytes, received: float) -> None:
         try:
             parsed = keys.parse_key(key)
         except ValueError as exc:
@@ -372,7 +372,7 @@ class ObservationIngest:
         elif isinstance(message, TargetMoved):
             self._on_target(parsed.ident, message)
         else:
-            self._on_clock(message)
+            self._on_clock(message, received)
 
     def _admit(self, key: tuple, boot: int, seq: int) -> bool:
         tracker = self._sequences.get(key)
@@ -422,9 +422,10 @@ class ObservationIngest:
         self._count(targets=1)
         self._out.append(message)
 
-    def _on_clock(self, message: Clock) -> None:
+    def _on_clock(self, message: Clock, received: float) -> None:
+        """``received``: when the sample arrived (the clock is extrapolated from then)."""
         if self._clock is not None and (message.boot, message.seq) <= (self._clock[0].boot, self._clock[0].seq):
             self._count(out_of_order=1)
             return
-        self._clock = (message, time.monotonic())
+        self._clock = (message, received)
         self._count(clock=1)

@@ -166,7 +166,7 @@ class SimulatedDrone:
         put = self._inbox.put
 
         def on_sample(sample: zenoh.Sample) -> None:
-            put((str(sample.key_expr), sample.payload.to_bytes()))
+            put((str(sample.key_expr), sample.payload.to_bytes(), time.monotonic()))
 
         self._subscribers = [
             self._session.declare_subscriber(keys.clock_key(self.scenario), on_sample),
@@ -206,13 +206,14 @@ class SimulatedDrone:
     def _read_inbox(self) -> None:
         while True:
             try:
-                key, payload = self._inbox.get_nowait()
+                key, payload, received = self._inbox.get_nowait()
             except queue.Empty:
                 return
             try:
                 if key == keys.clock_key(self.scenario):
                     clock = decode(payload, Clock)
-                    self._clock = (clock.sim_time_s, time.monotonic(), clock.speedup)
+                    # stamped when it arrived, not when read: the inbox is read once a tick
+                    self._clock = (clock.sim_time_s, received, clock.speedup)
                 else:
                     moved = decode(payload, TargetMoved)
                     self.sensor.move_target(moved.target_id, moved.x_m, moved.y_m)

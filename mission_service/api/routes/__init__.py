@@ -2,7 +2,7 @@
 
 from fastapi import APIRouter
 
-from mission_service.api.routes import eids, forecasts, health, maps, missions, plans, scenarios, vehicles
+from mission_service.api.routes import eids, forecasts, health, maps, missions, plans, runs, scenarios, vehicles
 from mission_service.dashboard import router as dashboard_router
 
 ROUTERS: tuple[APIRouter, ...] = (
@@ -14,5 +14,6 @@ ROUTERS: tuple[APIRouter, ...] = (
     plans.router,
     missions.router,
     vehicles.router,
+    runs.router,
     dashboard_router,
 )

@@ -1,0 +1,666 @@
+"""One run's closed loop through the service: the paper's Algorithm 1 with real drones.
+
+:class:`RunLoop` drives a run from its stored request to its end:
+
+1. *Prepare*: the scenario's smoke forecast (simulated in the worker pool if it has
+   none), the swarm (launched, or an external one connected), every drone up on Zenoh
+   and MAVLink.
+2. *Start*: plan from the drones' positions (the service's planner in its worker pool:
+   :meth:`MissionService.plan_from` for the ergodic methods, lawnmower and greedy as
+   the in-process loop runs them), upload each drone a timed mission
+   (:mod:`mission_service.runs.missions`), launch the world (own swarm: sim time starts
+   now, when the team is ready), arm and start every drone. Run time 0 is that moment.
+3. *Fly*: every 0.1 s wall, drain the ingest (exactly once by sequence numbers, malformed
+   and out-of-order samples counted and dropped), bin the observations one per drone per
+   step of 1 s (:mod:`mission_service.runs.steps`) and apply each closed step with the
+   paper's rule V <- prod (1 - m w) V, then reset the peaks of the targets that moved.
+   Every ``t_update_s`` (after that step's measurements), and at once when a drone's
+   liveliness token goes, re-plan: from the drones' reported positions, advanced along
+   their current plans by the expected re-plan latency (so the new plan starts where
+   they will be when it is on board, not behind them), on the EID of the current map
+   and forecast frame; then :meth:`Vehicle.replace_mission` for every drone in flight.
+4. *End* at ``t_final_s``: stored, streamed, the launched swarm stopped by pid.
+
+Progress is stored (with the map, in one transaction) about every second, so a service
+restart resumes the run: from the last stored step, with the map of that step, the lost
+drones left out, an own swarm relaunched where its drones were.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+import time
+import uuid
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from mission_service import schemas
+from mission_service.observations import DroneLost, ObservationIngest
+from mission_service.planning.baselines import Lawnmower
+from mission_service.planning.belief import UncertaintyMap, uncertainty_reduction_pct
+from mission_service.planning.optimizer import PlannerConfig
+from mission_service.runs.missions import MIN_SPEED_M_S, drone_altitude, timed_mission
+from mission_service.runs.schemas import RunCreate
+from mission_service.runs.steps import Step, StepBinner
+from mission_service.runs.store import RunRow
+from mission_service.runs.swarm_link import SwarmLink, truth_for
+from mission_service.runs.tasks import greedy_job
+from mission_service.service import NotFound
+from mission_service.storage import frame_key
+from protocols.mavlink import Home, LinkTiming, Vehicle
+from protocols.zenoh.messages import Observation, TargetMoved
+from sim.sensor import Sensor
+
+if TYPE_CHECKING:
+    from mission_service.runs.manager import RunManager
+
+log = logging.getLogger(__name__)
+
+TICK_S = 0.1
+"""Wall seconds between two passes of the loop."""
+PROGRESS_EVERY_S = 0.5
+"""Wall seconds between progress events."""
+SAVE_EVERY_S = 1.0
+"""Wall seconds between stored snapshots of the progress."""
+UP_TIMEOUT_S = 60.0
+"""Wall seconds the drones (and an external world) have to come up."""
+PLAN_TIMEOUT_S = 180.0
+FORECAST_FRAME_S = 5.0
+"""Frame spacing of a forecast the run simulates for a scenario that has none."""
+LATENCY_MARGIN = 1.25
+"""Re-plans start the plan this many expected latencies ahead (plus a step)."""
+OBSERVATION_COUNTERS = ("applied", "malformed", "duplicates", "out_of_order", "missing")
+
+
+class RunError(RuntimeError):
+    """The run cannot go on; the message says why."""
+
+
+@dataclass
+class Track:
+    """What the run knows of one drone."""
+
+    id: int
+    state: str = "starting"
+    position: tuple[float, float] | None = None
+    position_t: float | None = None
+    """Run time of ``position``."""
+    airborne: bool = False
+    flown: bool = False
+    battery_pct: float | None = None
+    trail: list[tuple[float, float]] = field(default_factory=list)
+    plan: np.ndarray | None = None
+    plan_origin: float = 0.0
+    """Run time of the plan's first state."""
+    observations: dict = field(default_factory=lambda: {"count": 0, "boot": None, "first_seq": None, "last_seq": None})
+    """Observations taken in from its current boot (incarnation): how many, first and last sequence numbers."""
+
+    def took(self, boot: int, seq: int) -> None:
+        """One more observation taken in (exactly once, by the ingest)."""
+        seen = self.observations
+        if seen["boot"] != boot:
+            seen.update(count=0, boot=boot, first_seq=seq)
+        seen["count"] += 1
+        seen["last_seq"] = seq
+
+    def stored(self) -> dict:
+        """Its :class:`~mission_service.runs.schemas.RunDrone` fields and what a resumed run needs."""
+        return {"id": self.id, "system_id": self.id + 1, "state": self.state, "position": self.position,
+                "trail": self.trail, "plan": [] if self.plan is None else self.plan.tolist(),
+                "battery_pct": self.battery_pct, "observations": dict(self.observations),
+                "position_t": self.position_t, "flown": self.flown, "plan_origin": self.plan_origin}
+
+    @classmethod
+    def load(cls, data: dict) -> Track:
+        plan = np.asarray(data["plan"], dtype=float) if data["plan"] else None
+        position = tuple(data["position"]) if data["position"] is not None else None
+        return cls(id=data["id"], state=data["state"], position=position, position_t=data["position_t"],
+                   flown=data["flown"], battery_pct=data["battery_pct"], trail=[tuple(p) for p in data["trail"]],
+                   plan=plan, plan_origin=data["plan_origin"], observations=dict(data["observations"]))
+
+    def at(self, t: float) -> np.ndarray | None:
+        """Where its plan puts it at run time ``t`` (clamped to the plan), or None without one."""
+        if self.plan is None:
+            return None
+        return self.plan[int(np.clip(round(t - self.plan_origin), 0, len(self.plan) - 1))]
+
+
+def initial_progress(spec: dict, n_drones: int) -> dict:
+    """The progress of a run that has not started: its drones at the scenario's starts."""
+    drones = [Track(i, position=(float(x), float(y)), position_t=0.0).stored()
+              for i, (x, y) in enumerate(spec["starts"][:n_drones])]
+    return {"sim_time_s": 0.0, "step": 0, "replans": 0, "failed_replans": 0, "initial_uncertainty": None,
+            "totals": [], "drones": drones, "targets": {}, "latency_s": None, "replan_timings": [],
+            "observations": dict.fromkeys((*OBSERVATION_COUNTERS, "measurements", "late"), 0),
+            "swarm": {"mode": "own", "zenoh": None, "zenoh_scenario": "", "mavlink_host": "127.0.0.1",
+                      "mavlink_base_port": None, "pids": {}}}
+
+
+def run_public(row: RunRow, spec: dict) -> dict:
+    """The :class:`~mission_service.runs.schemas.RunPublic` fields of a run's row (or live snapshot)."""
+    p, request = row.progress, row.request
+    totals = p["totals"]
+    initial = p["initial_uncertainty"]
+    current = totals[-1][1] if totals else initial
+    reduction = uncertainty_reduction_pct(initial, current) if initial and current is not None else 0.0
+    home = spec["home"]
+    return {
+        "id": row.id, "scenario_id": row.scenario_id, "method": request["method"], "state": row.state,
+        "sim_time_s": p["sim_time_s"], "t_final_s": request["t_final_s"], "t_update_s": request["t_update_s"],
+        "speedup": request["speedup"], "replans": p["replans"], "failed_replans": p["failed_replans"],
+        "initial_uncertainty": initial, "total_uncertainty": totals, "uncertainty_reduction_pct": reduction,
+        "drones": [{k: d[k] for k in ("id", "system_id", "state", "position", "trail", "plan", "battery_pct",
+                                      "observations")} for d in p["drones"]],
+        "observations": p["observations"], "error": row.error, "extent": spec["extent"],
+        "home": {"lat": home["latitude_deg"], "lon": home["longitude_deg"], "alt": home["altitude_m"]},
+        "swarm": p["swarm"], "replan_timings": p["replan_timings"], "created_at": row.created_at,
+        "updated_at": row.updated_at,
+    }
+
+
+class RunLoop:
+    """The closed loop of one run; :meth:`task` is its asyncio task (see the module docstring).
+
+    Parameters
+    ----------
+    manager : the runs' manager (service, store, event fan-out).
+    row : the stored run: a fresh one, or one to resume.
+    spec : its scenario's stored description.
+    """
+
+    def __init__(self, manager: RunManager, row: RunRow, spec: dict) -> None:
+        self.manager = manager
+        self.service = manager.service
+        self.id = row.id
+        self.scenario_id = row.scenario_id
+        self.request = RunCreate(**row.request)
+        self.spec = spec
+        self.state = row.state
+        self.error = row.error
+        self.created_at = row.created_at
+        self.updated_at = row.updated_at
+        p = row.progress
+        self.n_drones = len(p["drones"])
+        self.n_steps = int(math.floor(self.request.t_final_s + 1e-9))
+        self.t_update = max(1, round(self.request.t_update_s))
+        self.extent = (float(spec["extent"][0]), float(spec["extent"][1]))
+        self.home = Home(**spec["home"])
+        s = spec["sensor"]
+        self.sensor = Sensor(radius=s["radius"], kind=s["kind"], cutoff=s["cutoff"])
+        self.max_step = PlannerConfig(horizon=self.request.horizon, n_modes=self.request.modes).step_bound(self.extent)
+        self.tracks = [Track.load(d) for d in p["drones"]]
+        # run time at the start of this session of the run: a resumed run goes on from its last
+        # stored step; t0 is the swarm's clock at that run time, once the plans are on board
+        self.base = float(p["step"])
+        self.t0: float | None = None
+        self.totals: list[tuple[float, float]] = [tuple(t) for t in p["totals"]]
+        self.initial: float | None = p["initial_uncertainty"]
+        self.replans = p["replans"]
+        self.failed_replans = p["failed_replans"]
+        self.targets: dict[str, list[float]] = dict(p["targets"])
+        self.latency_s: float | None = p["latency_s"]
+        self.timings: list[dict] = list(p["replan_timings"])
+        self.counts_base = dict(p["observations"])
+        self.measurements = self.counts_base["measurements"]
+        self.binner = StepBinner(lag_s=max(1.0, 0.3 * self.request.speedup), first=p["step"] + 1)
+        self.binner.late = self.counts_base["late"]
+        self.sim_time = float(p["sim_time_s"])
+        self.belief: UncertaintyMap | None = None
+        self.lawnmower = Lawnmower.build(np.asarray(spec["starts"][:self.n_drones], dtype=float), self.extent,
+                                         self.max_step, lane_spacing=2.0 * self.sensor.radius)
+        self.link: SwarmLink | None = None
+        self._swarm_info: dict = dict(p["swarm"])
+        self._executor = ThreadPoolExecutor(self.n_drones + 2, thread_name_prefix=f"run-{self.id[:8]}")
+        self._save_lock = asyncio.Lock()
+        self._pending: str | None = None
+        self._replanning: asyncio.Task | None = None
+        self._ending: str | None = None
+        self._fatal: BaseException | None = None
+        self.task: asyncio.Task = asyncio.get_running_loop().create_task(self._main(), name=f"run-{self.id}")
+
+    # -- public -------------------------------------------------------------------------
+
+    def snapshot(self) -> RunRow:
+        """The run as it is now, as a row."""
+        return RunRow(self.id, self.scenario_id, self.state, self.request.model_dump(mode="json"),
+                      self._progress(), self.error, self.created_at, self.updated_at)
+
+    async def stop(self, reason: str) -> None:
+        """End the loop: ``"stopped"`` (a user's stop: the run ends) or ``"suspended"`` (the
+        service shuts down: the run stays unfinished in storage, to resume)."""
+        if self._ending is None:
+            self._ending = reason
+            self.task.cancel()
+        await asyncio.shield(self.task)
+
+    # -- the life of the run ------------------------------------------------------------
+
+    async def _main(self) -> None:
+        try:
+            await self._prepare()
+            await self._start_flight()
+            await self._fly()
+            await self._end("finished", None)
+        except asyncio.CancelledError:
+            if self._ending == "stopped":
+                await self._end("stopped", None)
+            else:
+                await self._save()
+        except Exception as exc:  # the run failed: say why, in the run
+            log.exception("run %s failed", self.id)
+            await self._end("failed", str(exc) or type(exc).__name__)
+        finally:
+            await self._teardown()
+
+    async def _end(self, state: str, error: str | None) -> None:
+        self.state, self.error = state, error
+        await self._save()
+        self.manager.events.publish(self.id, state, {"state": state, "error": error})
+
+    async def _teardown(self) -> None:
+        if self._replanning is not None:
+            self._replanning.cancel()
+        link = self.link
+        if link is not None:
+            if link.mode == "external" and self.state in ("finished", "stopped"):
+                await self._each(lambda v: v.return_to_launch(), timeout_s=5.0)
+            await asyncio.to_thread(link.close)
+        self._executor.shutdown(wait=False, cancel_futures=True)
+        self.manager.forget(self.id)
+
+    # -- prepare ------------------------------------------------------------------------
+
+    async def _forecast(self) -> tuple[np.ndarray, np.ndarray]:
+        """The scenario's forecast frames (T, ny, nx) and times, simulating them first if missing."""
+        try:
+            forecast = await asyncio.to_thread(self.service.forecast, self.scenario_id)
+        except NotFound:
+            duration = float(self.request.t_final_s)
+            body = schemas.ForecastSimulate(duration_s=duration,
+                                            n_frames=min(schemas.MAX_FRAMES, int(duration // FORECAST_FRAME_S) + 2))
+            forecast = await asyncio.to_thread(self.service.simulate_forecast, self.scenario_id, body)
+        while forecast.status == "running":
+            await asyncio.sleep(0.2)
+            forecast = await asyncio.to_thread(self.service.forecast, self.scenario_id)
+        if forecast.status != "ready":
+            raise RunError(f"the scenario's smoke forecast failed: {forecast.error}")
+
+        def frames() -> np.ndarray:
+            with self.service.storage.session() as s:
+                return np.stack([s.get_array(self.scenario_id, frame_key(i)) for i in range(len(forecast.times))])
+
+        return await asyncio.to_thread(frames), np.asarray(forecast.times, dtype=float)
+
+    async def _prepare(self) -> None:
+        belief, _ = await asyncio.to_thread(self.service.uncertainty_map, self.scenario_id)
+        self.belief = belief
+        if self.initial is None:
+            self.initial = belief.total()
+            self.totals = [(0.0, self.initial)]
+        density, times = await self._forecast()
+        active = self._active()
+        if not active:
+            raise RunError("every drone of the run was lost")
+        r = self.request
+        key = str(uuid.UUID(self.id).hex) if r.swarm == "own" else r.zenoh_scenario
+        self.link = link = SwarmLink(self.n_drones, active, key,
+                                     LinkTiming(timeout_s=self.service.settings.mavlink_timeout_s,
+                                                retries=self.service.settings.mavlink_retries))
+        if r.swarm == "own":
+            starts = np.array([t.position for t in self.tracks], dtype=float)
+            targets = np.array([self.targets.get(str(i), (t["x"], t["y"])) for i, t in enumerate(self.spec["targets"])])
+            truth = truth_for(self.spec, starts, targets, density, times, self.base)
+            await asyncio.to_thread(link.launch, truth, speedup=r.speedup, home=self.home,
+                                    sensor_radius_m=self.sensor.radius)
+        else:
+            assert r.zenoh is not None and r.mavlink_base_port is not None
+            await asyncio.to_thread(link.connect, r.zenoh, r.mavlink_host, r.mavlink_base_port)
+        self._swarm_info = {"mode": link.mode, "zenoh": link.endpoint, "zenoh_scenario": key,
+                            "mavlink_host": link.mavlink_host, "mavlink_base_port": link.mavlink_base_port,
+                            "pids": link.pids}
+        ingest = self._ingest()
+        if not await asyncio.to_thread(ingest.wait, lambda i: set(active) <= i.alive(), UP_TIMEOUT_S):
+            raise RunError(f"drones {sorted(set(active) - ingest.alive())} did not come up on Zenoh")
+        await self._each(lambda v: v.wait_heartbeat(UP_TIMEOUT_S), timeout_s=UP_TIMEOUT_S + 5)
+        if r.swarm == "external":
+            ready = await asyncio.to_thread(ingest.wait, lambda i: i.clock is not None and all(
+                i.drones()[d].telemetry is not None for d in active), UP_TIMEOUT_S)
+            if not ready:
+                raise RunError("the external swarm sends no clock or telemetry")
+            self._refresh()
+
+    # -- start --------------------------------------------------------------------------
+
+    async def _start_flight(self) -> None:
+        """Plan, take off (a take-off and a loiter where each drone stands), then, all at their
+        altitude, upload the plans: run time ``base`` is when they start flying them."""
+        began = time.perf_counter()
+        active = self._active()
+        starts = np.array([self._track(i).position for i in active], dtype=float)
+        trajectories = await self._plan(starts, self.base, active)
+        planned = time.perf_counter()
+        rows = {i: j for j, i in enumerate(active)}
+        staging = {i: timed_mission(trajectories[rows[i]][:1], self.home, altitude_m=drone_altitude(i), takeoff=True)
+                   for i in active}
+        self._raise_failures(await self._each(lambda v: v.upload_mission(staging[v.system_id - 1]), timeout_s=60.0),
+                             "uploading the take-off")
+        ingest = self._ingest()
+        if self.link is not None and self.link.mode == "own":
+            await asyncio.to_thread(self.link.start_world)
+            if not await asyncio.to_thread(ingest.wait, lambda i: i.clock is not None, UP_TIMEOUT_S):
+                raise RunError("the world's clock did not start")
+        self._raise_failures(await self._each(lambda v: v.arm(), timeout_s=30.0), "arming")
+        self._raise_failures(await self._each(lambda v: v.start_mission(), timeout_s=30.0), "taking off")
+        def climbed(vehicle: Vehicle) -> bool:
+            altitude = drone_altitude(vehicle.system_id - 1) - 0.1
+            return vehicle.position is not None and vehicle.position.relative_altitude_m >= altitude
+
+        self._raise_failures(await self._each(lambda v: v.wait_until(climbed, UP_TIMEOUT_S, "its altitude"),
+                                              timeout_s=UP_TIMEOUT_S + 5), "climbing")
+        missions = {i: timed_mission(trajectories[rows[i]], self.home, altitude_m=drone_altitude(i)) for i in active}
+        started: dict[int, float] = {}
+
+        def upload(vehicle: Vehicle) -> None:
+            vehicle.upload_mission(missions[vehicle.system_id - 1])
+            started[vehicle.system_id - 1] = ingest.sim_time_s()
+
+        uploading = time.perf_counter()
+        self._raise_failures(await self._each(upload, timeout_s=60.0), "uploading the plan")
+        self.t0 = float(np.mean(list(started.values())))
+        self._swarm_info["pids"] = self.link.pids if self.link is not None else {}
+        self.state = "running"
+        for i, clock in started.items():
+            self._track(i).plan, self._track(i).plan_origin = trajectories[rows[i]], self._run_time(clock)
+        self._adopt("start", self.base, {i: trajectories[rows[i]] for i in active}, plan_s=planned - began,
+                    upload_s=time.perf_counter() - uploading)
+        await self._save()
+
+    @staticmethod
+    def _raise_failures(results: dict[int, str | None], what: str) -> None:
+        failed = {i: e for i, e in results.items() if e is not None}
+        if failed:
+            raise RunError(f"{what} failed: " + "; ".join(f"drone {i}: {e}" for i, e in sorted(failed.items())))
+
+    # -- fly ----------------------------------------------------------------------------
+
+    async def _fly(self) -> None:
+        last_progress = last_save = time.monotonic()
+        while True:
+            await asyncio.sleep(TICK_S)
+            self._take_events()
+            self._refresh()
+            now = self._now()
+            self.sim_time = min(max(now, self.sim_time), float(self.n_steps))
+            expecting = [t.id for t in self.tracks if t.state == "flying"]
+            while (step := self.binner.close_next(now, expecting)) is not None:
+                self._apply(step)
+                if step.index >= self.n_steps:
+                    self.sim_time = float(self.n_steps)
+                    return
+                if step.index % self.t_update == 0:
+                    self._want("period")
+            if self._pending is not None and self._replanning is None:
+                reason, self._pending = self._pending, None
+                self._replanning = asyncio.get_running_loop().create_task(self._replan(reason))
+                self._replanning.add_done_callback(self._replanned)
+            self._check_swarm()
+            wall = time.monotonic()
+            if wall - last_progress >= PROGRESS_EVERY_S:
+                last_progress = wall
+                self.manager.events.publish(self.id, "progress", {
+                    "sim_time_s": self.sim_time, "total_uncertainty": self.totals[-1][1],
+                    "drones": [{"id": t.id, "state": t.state, "position": t.position} for t in self.tracks]})
+            if wall - last_save >= SAVE_EVERY_S:
+                last_save = wall
+                await self._save()
+
+    def _replanned(self, task: asyncio.Task) -> None:
+        self._replanning = None
+        if not task.cancelled() and task.exception() is not None:
+            self._fatal = task.exception()
+
+    def _check_swarm(self) -> None:
+        if self._fatal is not None:
+            raise self._fatal
+        if not self._active():
+            raise RunError("every drone of the run was lost")
+        if self.link is not None and "world" in self.link.exited():
+            raise RunError(f"the swarm's world process exited (status {self.link.exited()['world']})")
+
+    def _take_events(self) -> None:
+        for event in self._ingest().drain():
+            if isinstance(event, Observation):
+                self._track(event.drone_id).took(event.boot, event.seq)
+                t = self._run_time(event.sim_time_s)
+                if self.t0 is not None and t > self.base:  # not what drones saw before this session began
+                    self.binner.add(event.drone_id, t, (event.x_m, event.y_m), event.visibility)
+            elif isinstance(event, TargetMoved):
+                self.binner.add_move(self._run_time(event.sim_time_s), event.target_id, (event.x_m, event.y_m))
+            elif isinstance(event, DroneLost):
+                track = self._track(event.drone_id)
+                if track.state != "lost":
+                    track.state, track.plan = "lost", None
+                    self.manager.events.publish(self.id, "drone_lost", {"id": track.id, "sim_time_s": self._now()})
+                    self._want("drone_lost")
+
+    def _refresh(self) -> None:
+        """Positions, battery and state of the drones from their telemetry."""
+        drones = self._ingest().drones()
+        for track in self.tracks:
+            seen = drones.get(track.id)
+            if track.state == "lost" or seen is None or seen.telemetry is None:
+                continue
+            tel = seen.telemetry
+            track.position, track.position_t = (tel.x_m, tel.y_m), self._run_time(tel.sim_time_s)
+            track.battery_pct, track.airborne = tel.battery_pct, not tel.landed
+            if track.airborne:
+                track.flown, track.state = True, "flying"
+            else:
+                track.state = "landed" if track.flown else "starting"
+
+    def _apply(self, step: Step) -> None:
+        """A closed step: its measurements, then the targets that moved, then the total."""
+        assert self.belief is not None
+        if step.measurements:
+            positions = np.array([p for p, _ in step.measurements.values()], dtype=float)
+            visibility = np.array([m for _, m in step.measurements.values()], dtype=float)
+            w = self.sensor.footprints(positions, self.extent, self.belief.shape)
+            self.belief.apply_factor(np.clip(np.prod(1.0 - visibility[:, None, None] * w, axis=0), 0.0, 1.0))
+            self.measurements += len(step.measurements)
+        for target_id, position in step.moves:
+            if 0 <= target_id < len(self.belief.peaks):
+                self.belief.reset_peak(target_id, np.asarray(position, dtype=float))
+                self.targets[str(target_id)] = [float(position[0]), float(position[1])]
+        self.totals.append((float(step.index), self.belief.total()))
+        for track in self.tracks:
+            where = step.measurements.get(track.id, (track.position if track.flown else None, None))[0]
+            if track.state != "lost" and where is not None:
+                track.trail.append((float(where[0]), float(where[1])))
+
+    # -- re-plans -----------------------------------------------------------------------
+
+    def _want(self, reason: str) -> None:
+        """Ask for a re-plan; a lost drone's outranks a periodic one."""
+        if self._pending != "drone_lost":
+            self._pending = reason
+
+    async def _replan(self, reason: str) -> None:
+        """Re-plan the active drones and replace their missions in flight.
+
+        The plan starts ``lead`` s ahead (the expected latency, with a margin, on a step),
+        where each drone will be by then; the new mission first flies the rest of the old
+        plan up to that point, then the new one, so the drone keeps its schedule.
+        """
+        began = time.perf_counter()
+        active = self._active()
+        if not active:
+            return
+        speedup = self.request.speedup
+        expected = self.latency_s if self.latency_s is not None else 1.0
+        lead = min(math.ceil(LATENCY_MARGIN * expected * speedup) + 1.0, self.request.horizon - 1.0)
+        start_t = float(math.ceil(self._now() + lead))  # on a step, as the in-process loop's plans
+        starts = np.array([self._predict(self._track(i), start_t) for i in active], dtype=float)
+        await self._save()
+        try:
+            trajectories = await self._plan(starts, start_t, active)
+        except Exception as exc:  # a failed re-plan: the team flies on along its plans
+            log.warning("run %s: re-plan (%s) failed: %s", self.id, reason, exc)
+            self.failed_replans += 1
+            return
+        planned = time.perf_counter()
+        rows = {i: j for j, i in enumerate(active)}
+        active = [i for i in active if self._track(i).state != "lost"]
+        uploads = [t["upload_s"] for t in self.timings if t["reason"] != "start"]
+        switch_t = math.ceil(self._now() + LATENCY_MARGIN * (uploads[-1] if uploads else 0.1) * speedup + 0.5)
+        paths = {i: self._spliced(self._track(i), trajectories[rows[i]], switch_t, start_t) for i in active}
+        missions = {i: timed_mission(path, self.home, altitude_m=drone_altitude(i), approach_speed_m_s=approach)
+                    for i, (path, _, approach) in paths.items()}
+        results = await self._each(lambda v: v.replace_mission(missions[v.system_id - 1], 0),
+                                   timeout_s=self.service.settings.upload_timeout_s, only=active)
+        uploaded = [i for i in active if results.get(i, "lost") is None]
+        for i, error in results.items():
+            if error is not None:
+                log.warning("run %s: drone %d kept its mission: %s", self.id, i, error)
+        done = time.perf_counter()
+        for i in uploaded:
+            path, origin, _ = paths[i]
+            self._track(i).plan, self._track(i).plan_origin = path, origin
+        self._adopt(reason, start_t, {i: trajectories[rows[i]] for i in uploaded},
+                    plan_s=planned - began, upload_s=done - planned)
+
+    def _spliced(self, track: Track, trajectory: np.ndarray, switch_t: float,
+                 start_t: float) -> tuple[np.ndarray, float, float]:
+        """(path, its origin, approach speed): the old plan from ``switch_t`` to ``start_t``, then ``trajectory``.
+
+        The old plan's states are moved by the drone's offset from it (its reported position
+        against where the plan had it then), as the new plan's start was predicted.
+        """
+        then = track.at(track.position_t if track.position_t is not None else start_t)
+        offset = np.asarray(track.position, dtype=float) - then if then is not None else np.zeros(2)
+        times = np.arange(switch_t, start_t) if track.plan is not None else np.zeros(0)
+        lead_in = [np.clip(track.at(t) + offset, 0.0, self.extent) for t in times]
+        if lead_in:
+            path = np.vstack([*lead_in, trajectory])
+            approach = float(np.hypot(*(track.at(switch_t) - track.at(switch_t - 1))))
+            origin = float(times[0])
+        else:
+            path = np.asarray(trajectory, dtype=float)
+            approach = float(np.hypot(*(np.asarray(track.position, dtype=float) - path[0]))) / max(
+                start_t - self._now(), 0.5)
+            origin = start_t
+        return path, origin, float(np.clip(approach, MIN_SPEED_M_S, self.max_step))
+
+    def _adopt(self, reason: str, start_t: float, plans: dict[int, np.ndarray], *, plan_s: float,
+               upload_s: float) -> None:
+        """A plan is on board: count it, learn the re-plan latency, announce it."""
+        self.replans += 1
+        if reason != "start":  # the start's upload (take-off and all) says little of a re-plan's
+            latency = plan_s + upload_s
+            self.latency_s = latency if self.latency_s is None else 0.5 * (self.latency_s + latency)
+        elif self.latency_s is None:
+            self.latency_s = plan_s
+        self.timings.append({"reason": reason, "sim_time_s": start_t, "plan_s": plan_s, "upload_s": upload_s,
+                             "total_s": plan_s + upload_s})
+        self.manager.events.publish(self.id, "replan", {
+            "sim_time_s": start_t, "reason": reason,
+            "plans": {str(i): np.asarray(p, dtype=float).tolist() for i, p in plans.items()}})
+
+    def _predict(self, track: Track, t: float) -> np.ndarray:
+        """Where ``track`` will be at run time ``t``: its reported position moved along its plan."""
+        position = np.asarray(track.position, dtype=float)
+        ahead, then = track.at(t), track.at(track.position_t if track.position_t is not None else t)
+        if ahead is not None and then is not None:
+            position = position + ahead - then
+        return np.clip(position, 0.0, self.extent)
+
+    async def _plan(self, starts: np.ndarray, t: float, ids: list[int]) -> np.ndarray:
+        """Plans (len(ids), T, 2) from ``starts`` at run time ``t`` with the run's method."""
+        r = self.request
+        starts = np.clip(starts, 0.0, self.extent)
+        if r.method.startswith("ergodic-"):
+            plan = await self.service.plan_from(self.scenario_id, starts, max(t, 0.0), timeout_s=PLAN_TIMEOUT_S,
+                                                eid=r.method.removeprefix("ergodic-"), horizon=r.horizon,
+                                                modes=r.modes)
+            if plan.status != "succeeded" or plan.result is None:
+                raise RunError(f"plan {plan.id} failed: {plan.error}")
+            return np.asarray(plan.result["trajectories"], dtype=float)
+        if r.method == "lawnmower":
+            return self.lawnmower.plan(int(round(t)), r.horizon)[ids]
+        eid = await asyncio.to_thread(self.service.eid, self.scenario_id, "shannon", max(t, 0.0), normalised=True)
+        payload = {"eid": eid.values, "starts": starts, "extent": self.extent, "horizon": r.horizon,
+                   "max_step": self.max_step, "claim_radius": self.sensor.reach}
+        return np.asarray(await asyncio.wrap_future(self.service.pool.submit(greedy_job, payload)), dtype=float)
+
+    # -- helpers ------------------------------------------------------------------------
+
+    def _ingest(self) -> ObservationIngest:
+        assert self.link is not None and self.link.ingest is not None
+        return self.link.ingest
+
+    def _track(self, drone_id: int) -> Track:
+        return self.tracks[drone_id]
+
+    def _active(self) -> list[int]:
+        return [t.id for t in self.tracks if t.state != "lost"]
+
+    def _run_time(self, clock_s: float) -> float:
+        """Run time of swarm clock time ``clock_s``."""
+        return self.base if self.t0 is None else self.base + clock_s - self.t0
+
+    def _now(self) -> float:
+        clock = self._ingest().sim_time_s() if self.link is not None and self.link.ingest is not None else None
+        return self.base if clock is None else self._run_time(clock)
+
+    async def _each(self, call: Any, *, timeout_s: float, only: list[int] | None = None) -> dict[int, str | None]:
+        """``call(vehicle)`` for every active drone side by side; per drone None or the error.
+
+        A drone lost meanwhile is not waited for.
+        """
+        assert self.link is not None
+        loop = asyncio.get_running_loop()
+        ids = self._active() if only is None else only
+        futures = {loop.run_in_executor(self._executor, call, self.link.vehicles[i]): i for i in ids}
+        results: dict[int, str | None] = {}
+        deadline = loop.time() + timeout_s
+        pending = set(futures)
+        while pending:
+            done, pending = await asyncio.wait(pending, timeout=min(TICK_S, max(0.0, deadline - loop.time())))
+            for future in done:
+                exc = future.exception()
+                results[futures[future]] = None if exc is None else (str(exc) or type(exc).__name__)
+            if self.link.ingest is not None:
+                lost = self.link.ingest.lost()
+                pending = {f for f in pending if futures[f] not in lost}
+            if loop.time() >= deadline:
+                break
+        for future in pending:
+            results[futures[future]] = f"no answer within {timeout_s:g} s"
+        return results
+
+    def _progress(self) -> dict:
+        stats = self.link.ingest.stats if self.link is not None and self.link.ingest is not None else None
+        counts = {name: self.counts_base[name] + (getattr(stats, name) if stats is not None else 0)
+                  for name in OBSERVATION_COUNTERS}
+        return {
+            "sim_time_s": self.sim_time, "step": self.binner.next - 1, "replans": self.replans,
+            "failed_replans": self.failed_replans, "initial_uncertainty": self.initial,
+            "totals": [list(t) for t in self.totals], "drones": [t.stored() for t in self.tracks],
+            "targets": self.targets, "latency_s": self.latency_s, "replan_timings": self.timings,
+            "observations": {**counts, "measurements": self.measurements, "late": self.binner.late},
+            "swarm": {**self._swarm_info, "pids": self.link.pids if self.link is not None else {}},
+        }
+
+    async def _save(self) -> None:
+        async with self._save_lock:
+            progress = self._progress()
+            belief = self.belief.copy() if self.belief is not None else None
+            saved = await asyncio.to_thread(self.manager.store.save, self.id, self.state, progress, self.error,
+                                            belief=belief)
+            self.updated_at = time.time()
+        if not saved:
+            raise RunError("the run or its scenario was deleted")

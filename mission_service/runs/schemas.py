@@ -1,0 +1,211 @@
+"""Request, response and event models of the closed-loop runs (``/runs``).
+
+A run flies a team through the service: plan, upload MAVLink missions, apply the drones'
+observations arriving over Zenoh, re-plan every ``t_update_s`` and when a drone is lost,
+until ``t_final_s``. Times are sim seconds since the run's missions started; positions
+are (x east, y north) metres from the scenario's home.
+"""
+
+from __future__ import annotations
+
+import uuid
+from typing import Literal
+
+from pydantic import ConfigDict, Field, field_validator, model_validator
+
+from mission_service.schemas import MAX_DRONES, MAX_HORIZON, MAX_MODES, Model
+from protocols.zenoh.keys import check_scenario
+from protocols.zenoh.session import parse_endpoint
+
+Method = Literal["ergodic-shannon", "ergodic-mask", "ergodic-baseline", "lawnmower", "greedy"]
+RunState = Literal["starting", "running", "finished", "failed", "stopped"]
+DroneRunState = Literal["starting", "flying", "lost", "landed"]
+ReplanReason = Literal["start", "period", "drone_lost"]
+TERMINAL: tuple[str, ...] = ("finished", "failed", "stopped")
+
+XY = tuple[float, float]
+
+
+class RunCreate(Model):
+    """Start a closed-loop run of a scenario's team.
+
+    By default the service launches a simulated swarm for the run (the scenario's truth:
+    its targets and its smoke forecast, simulated first when it has none) on free ports
+    of 127.0.0.1, with its own Zenoh listener. With ``swarm: "external"`` it connects to
+    an already running ``mission-service swarm`` instead: its Zenoh endpoint, MAVLink
+    base port (drone i on UDP base + i, system id i + 1) and scenario key name.
+    """
+
+    scenario_id: uuid.UUID
+    drones: int | None = Field(default=None, ge=1, le=MAX_DRONES,
+                               description="team size: the scenario's first drones (default all)")
+    method: Method = "ergodic-shannon"
+    t_update_s: float = Field(default=20.0, gt=0, le=3600, description="t_u: sim seconds between re-plans")
+    t_final_s: float = Field(default=100.0, ge=1, le=3600, description="t_f: sim seconds of the run")
+    speedup: float = Field(default=10.0, gt=0, le=100, description="sim seconds per wall second (own swarm)")
+    horizon: int = Field(default=40, ge=2, le=MAX_HORIZON, description="plan length, steps of 1 s")
+    modes: int = Field(default=5, ge=1, le=MAX_MODES, description="Fourier modes per axis")
+    swarm: Literal["own", "external"] = Field(default="own",
+                                              description="launch a simulated swarm, or use a running one")
+    zenoh: str | None = Field(default=None, description="external swarm: its Zenoh endpoint, tcp/HOST:PORT")
+    mavlink_base_port: int | None = Field(default=None, ge=1, le=65535,
+                                          description="external swarm: drone i on UDP base + i")
+    mavlink_host: str = Field(default="127.0.0.1", max_length=253,
+                              description="external swarm: the autopilots' address")
+    zenoh_scenario: str = Field(default="default", max_length=64,
+                                description="external swarm: the scenario name in its Zenoh keys (its --scenario)")
+
+    model_config = ConfigDict(json_schema_extra={"examples": [
+        {"scenario_id": "3f2b8c1e-0000-4000-8000-000000000000", "drones": 5, "method": "ergodic-shannon",
+         "t_update_s": 20, "t_final_s": 100, "speedup": 10, "horizon": 40, "modes": 5},
+        {"scenario_id": "3f2b8c1e-0000-4000-8000-000000000000", "drones": 5, "swarm": "external",
+         "zenoh": "tcp/127.0.0.1:7447", "mavlink_base_port": 14540},
+    ]})
+
+    @field_validator("zenoh")
+    @classmethod
+    def _endpoint(cls, value: str | None) -> str | None:
+        return None if value is None else parse_endpoint(value)
+
+    @field_validator("zenoh_scenario")
+    @classmethod
+    def _key(cls, value: str) -> str:
+        return check_scenario(value)
+
+    @model_validator(mode="after")
+    def _external_needs_addresses(self) -> RunCreate:
+        if self.swarm == "external" and (self.zenoh is None or self.mavlink_base_port is None):
+            raise ValueError("an external swarm needs zenoh and mavlink_base_port")
+        if self.swarm == "own" and (self.zenoh is not None or self.mavlink_base_port is not None):
+            raise ValueError("zenoh and mavlink_base_port are for an external swarm (swarm: external)")
+        return self
+
+
+class DroneObservations(Model):
+    """The observations taken in from one drone's current boot (incarnation), each once."""
+
+    count: int = Field(description="taken in; with none missing, last_seq - first_seq + 1")
+    boot: int | None = Field(description="the sender's incarnation")
+    first_seq: int | None = Field(description="the first sequence number taken in")
+    last_seq: int | None
+
+
+class RunDrone(Model):
+    """One drone of a run."""
+
+    id: int = Field(description="index in the scenario's team")
+    system_id: int = Field(description="MAVLink system id (id + 1)")
+    state: DroneRunState
+    position: XY | None = Field(description="last reported (x, y), metres")
+    trail: list[XY] = Field(description="where it measured, one point a step")
+    plan: list[XY] = Field(description="the path it flies now, one point a second")
+    battery_pct: float | None
+    observations: DroneObservations
+
+
+class RunObservations(Model):
+    """The observations the run took in: validated exactly once by sequence numbers, and refused."""
+
+    applied: int = Field(description="observations validated and taken in (each once)")
+    malformed: int = Field(description="payloads that failed to decode or validate, dropped")
+    duplicates: int = Field(description="sequence numbers seen already, dropped")
+    out_of_order: int = Field(description="older than a newer one of the same sender, dropped")
+    missing: int = Field(description="sequence numbers skipped by a sender (lost on the way)")
+    measurements: int = Field(description="per-drone, per-step measurements applied to the map")
+    late: int = Field(description="observations of a step already closed, dropped")
+
+
+class RunHome(Model):
+    """The scenario's home: WGS-84 degrees and metres above mean sea level."""
+
+    lat: float
+    lon: float
+    alt: float
+
+
+class RunReplanTiming(Model):
+    """How long one re-plan took, wall seconds, from its trigger."""
+
+    reason: ReplanReason
+    sim_time_s: float
+    plan_s: float = Field(description="trigger to plan ready (EID and solver)")
+    upload_s: float = Field(description="plan ready to every mission uploaded")
+    total_s: float = Field(description="trigger to every mission uploaded")
+
+
+class RunSwarm(Model):
+    """Where the run's swarm is."""
+
+    mode: Literal["own", "external"]
+    zenoh: str | None
+    zenoh_scenario: str
+    mavlink_host: str
+    mavlink_base_port: int | None
+    pids: dict[str, int] = Field(description="processes the service launched: world, drone/<id>")
+
+
+class RunPublic(Model):
+    """A run: its state, progress and team."""
+
+    id: uuid.UUID
+    scenario_id: uuid.UUID
+    method: Method
+    state: RunState
+    sim_time_s: float
+    t_final_s: float
+    t_update_s: float
+    speedup: float
+    replans: int
+    failed_replans: int
+    initial_uncertainty: float | None
+    total_uncertainty: list[XY] = Field(description="[t_s, total of V] once per step")
+    uncertainty_reduction_pct: float
+    drones: list[RunDrone]
+    observations: RunObservations
+    error: str | None
+    extent: XY
+    home: RunHome
+    swarm: RunSwarm
+    replan_timings: list[RunReplanTiming]
+    created_at: float = Field(description="Unix time")
+    updated_at: float
+
+
+class RunsPublic(Model):
+    runs: list[RunPublic]
+
+
+class DroneProgress(Model):
+    id: int
+    state: DroneRunState
+    position: XY | None
+
+
+class ProgressEvent(Model):
+    """``event: progress``, about every 0.5 s wall."""
+
+    sim_time_s: float
+    total_uncertainty: float | None = Field(description="sum of V now (null before the run has its map)")
+    drones: list[DroneProgress]
+
+
+class ReplanEvent(Model):
+    """``event: replan``: new missions went up; ``plans`` by drone id, one point a second."""
+
+    sim_time_s: float
+    reason: ReplanReason
+    plans: dict[str, list[XY]]
+
+
+class DroneLostEvent(Model):
+    """``event: drone_lost``: its liveliness token went away."""
+
+    id: int
+    sim_time_s: float
+
+
+class EndEvent(Model):
+    """The last event, named after the state: ``finished``, ``failed`` or ``stopped``."""
+
+    state: Literal["finished", "failed", "stopped"]
+    error: str | None

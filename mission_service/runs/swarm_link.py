@@ -1,0 +1,194 @@
+"""A run's link to its swarm: Zenoh ingest, MAVLink ground station and, for an own swarm, its processes.
+
+:class:`SwarmLink` is what the closed loop talks to. With an own swarm it opens a Zenoh
+hub on a free port of 127.0.0.1 and launches the drones (:class:`sim.swarm.Swarm`,
+world left out) on free UDP ports; :meth:`SwarmLink.start_world` launches the world
+(clock and targets) once the first missions are on board, so sim time starts when the
+team is ready. With an external swarm it connects to the given Zenoh endpoint as a
+client and to the autopilots at ``mavlink_host:base + i``. :meth:`SwarmLink.close`
+stops what it launched, each child by its pid.
+"""
+
+from __future__ import annotations
+
+import shutil
+import socket
+import tempfile
+import threading
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from mission_service.observations import ObservationIngest
+from protocols.mavlink import GroundStation, Home, LinkTiming, Vehicle
+from protocols.zenoh.session import free_tcp_endpoint, open_client
+from sim.forecast import SmokeForecast
+from sim.swarm import Swarm, SwarmConfig
+from sim.truth import Truth
+
+CONNECT_TIMEOUT_MS = 10_000
+"""How long connecting to an external swarm's Zenoh endpoint may take."""
+
+
+def free_udp_base(count: int, host: str = "127.0.0.1", tries: int = 100) -> int:
+    """A port P with P .. P + count - 1 all free for UDP on ``host`` right now."""
+    for _ in range(tries):
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+            probe.bind((host, 0))
+            base = probe.getsockname()[1]
+        if base + count > 65535:
+            continue
+        held: list[socket.socket] = []
+        try:
+            for port in range(base, base + count):
+                sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                held.append(sock)
+                sock.bind((host, port))
+        except OSError:
+            continue
+        finally:
+            for sock in held:
+                sock.close()
+        return base
+    raise RuntimeError(f"no {count} consecutive free UDP ports on {host}")
+
+
+class SwarmLink:
+    """Ingest, ground station and (own swarm) processes of one run.
+
+    Parameters
+    ----------
+    n_drones : the team size; drone ids 0..n - 1.
+    active : the drones to fly (the others were lost).
+    zenoh_scenario : the scenario name in the Zenoh keys.
+    timing : the MAVLink mission protocol's timeouts.
+    """
+
+    def __init__(self, n_drones: int, active: list[int], zenoh_scenario: str, timing: LinkTiming) -> None:
+        self.n_drones = n_drones
+        self.active = list(active)
+        self.zenoh_scenario = zenoh_scenario
+        self.timing = timing
+        self.mode = "own"
+        self.endpoint: str | None = None
+        self.mavlink_host = "127.0.0.1"
+        self.mavlink_base_port: int | None = None
+        self.ingest: ObservationIngest | None = None
+        self.station: GroundStation | None = None
+        self.vehicles: dict[int, Vehicle] = {}
+        self._session = None
+        self._truth: Truth | None = None
+        self._config: SwarmConfig | None = None
+        self._swarms: list[Swarm] = []
+        self._workdir: Path | None = None
+        self._lock = threading.Lock()  # a close waits for a launch under way, then undoes it
+        self._closed = False
+
+    # -- opening ------------------------------------------------------------------------
+
+    def launch(self, truth: Truth, *, speedup: float, home: Home, sensor_radius_m: float) -> None:
+        """Own swarm: a hub on a free port, the active drones on free UDP ports (no world yet)."""
+        with self._lock:
+            self._check_open()
+            self._launch(truth, speedup, home, sensor_radius_m)
+
+    def _launch(self, truth: Truth, speedup: float, home: Home, sensor_radius_m: float) -> None:
+        self.endpoint = free_tcp_endpoint()
+        self.ingest = ObservationIngest.listen(self.endpoint, self.zenoh_scenario, drone_ids=range(self.n_drones))
+        self.ingest.start()
+        self.mavlink_base_port = free_udp_base(self.n_drones)
+        self._workdir = Path(tempfile.mkdtemp(prefix=f"run-{self.zenoh_scenario}-"))
+        self._truth = truth
+        self._config = SwarmConfig(
+            scenario=self.zenoh_scenario, endpoint=self.endpoint, mavlink_base_port=self.mavlink_base_port,
+            speedup=speedup, home=home, drone_ids=tuple(self.active), world=False, sensor_radius_m=sensor_radius_m,
+            start_timeout_s=1.0)
+        self._swarms.append(Swarm(truth, self._config, workdir=self._workdir / "drones").start())
+        self._open_station()
+
+    def start_world(self) -> None:
+        """Own swarm: launch the world; its clock starts at once (the drones are up)."""
+        with self._lock:
+            self._check_open()
+            self._start_world()
+
+    def _start_world(self) -> None:
+        assert self._truth is not None and self._config is not None and self._workdir is not None
+        config = replace(self._config, drone_ids=(), world=True)
+        # its own copy of the truth: rewriting the drones' would pull their memory-mapped smoke away
+        self._swarms.append(Swarm(self._truth, config, workdir=self._workdir / "world").start())
+
+    def connect(self, endpoint: str, mavlink_host: str, mavlink_base_port: int) -> None:
+        """External swarm: a Zenoh client of ``endpoint`` and the autopilots at host:base + i."""
+        with self._lock:
+            self._check_open()
+            self._connect(endpoint, mavlink_host, mavlink_base_port)
+
+    def _connect(self, endpoint: str, mavlink_host: str, mavlink_base_port: int) -> None:
+        self.mode = "external"
+        self.endpoint, self.mavlink_host, self.mavlink_base_port = endpoint, mavlink_host, mavlink_base_port
+        self._session = open_client(endpoint, connect_timeout_ms=CONNECT_TIMEOUT_MS)
+        self.ingest = ObservationIngest(self._session, self.zenoh_scenario, drone_ids=range(self.n_drones))
+        self.ingest.start()
+        self._open_station()
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise RuntimeError("the run's swarm link is closed")
+
+    def _open_station(self) -> None:
+        assert self.mavlink_base_port is not None
+        self.station = GroundStation(timing=self.timing)
+        for i in self.active:
+            self.vehicles[i] = self.station.add_vehicle((self.mavlink_host, self.mavlink_base_port + i), i + 1)
+
+    # -- what the loop reads ------------------------------------------------------------
+
+    @property
+    def pids(self) -> dict[str, int]:
+        """The processes launched for the run, by name (``world``, ``drone/<id>``)."""
+        return {name: pid for swarm in self._swarms for name, pid in swarm.pids.items()}
+
+    def exited(self) -> dict[str, int]:
+        """Launched processes that have ended, with their exit status."""
+        return {name: code for swarm in self._swarms for name, code in swarm.exited().items()}
+
+    def drone_pid(self, drone_id: int) -> int | None:
+        return self.pids.get(f"drone/{drone_id}")
+
+    # -- closing ------------------------------------------------------------------------
+
+    def close(self) -> None:
+        """Stop the launched processes (by pid), the ground station and the ingest. Idempotent."""
+        with self._lock:
+            self._closed = True
+            self._close()
+
+    def _close(self) -> None:
+        for swarm in self._swarms:
+            swarm.stop()
+        if self.station is not None:
+            self.station.close()
+        if self.ingest is not None:
+            self.ingest.close()
+        if self._session is not None and not self._session.is_closed():
+            self._session.close()
+        if self._workdir is not None:
+            shutil.rmtree(self._workdir, ignore_errors=True)
+
+
+def truth_for(spec: dict, starts: np.ndarray, targets: np.ndarray, density: np.ndarray, times: np.ndarray,
+              time_offset_s: float) -> Truth:
+    """The own swarm's truth: the scenario's targets (where last seen) and its forecast as the true smoke.
+
+    ``time_offset_s`` is the run time the swarm's clock 0 stands for (a resumed run), so
+    the drones read the frame of the run's time.
+    """
+    extent = (float(spec["extent"][0]), float(spec["extent"][1]))
+    ny, nx = spec["shape"]
+    smoke = SmokeForecast(density=density, times=np.asarray(times, dtype=float) - time_offset_s, extent=extent)
+    return Truth(
+        extent=extent, cell_size=float(min(extent[0] / nx, extent[1] / ny)), starts=np.asarray(starts, dtype=float),
+        targets=np.asarray(targets, dtype=float).reshape(-1, 2),
+        moving=np.array([bool(t["moving"]) for t in spec["targets"]], dtype=bool), smoke=smoke, seed=spec["seed"])
