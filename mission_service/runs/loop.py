@@ -45,7 +45,7 @@ from mission_service.planning.baselines import Lawnmower
 from mission_service.planning.belief import UncertaintyMap, uncertainty_reduction_pct
 from mission_service.planning.optimizer import PlannerConfig
 from mission_service.runs.missions import MIN_SPEED_M_S, drone_altitude, timed_mission
-from mission_service.runs.schemas import RunCreate
+from mission_service.runs.schemas import TERMINAL, RunCreate
 from mission_service.runs.steps import Step, StepBinner
 from mission_service.runs.store import RunRow
 from mission_service.runs.swarm_link import SwarmLink, truth_for
@@ -256,11 +256,12 @@ class RunLoop:
             await self._end("failed", str(exc) or type(exc).__name__)
         finally:
             await self._teardown()
+            if self.state in TERMINAL:  # announced once everything it launched has stopped
+                self.manager.events.publish(self.id, self.state, {"state": self.state, "error": self.error})
 
     async def _end(self, state: str, error: str | None) -> None:
         self.state, self.error = state, error
         await self._save()
-        self.manager.events.publish(self.id, state, {"state": state, "error": error})
 
     async def _teardown(self) -> None:
         if self._replanning is not None:
