@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -114,13 +115,66 @@ def test_experiment_refuses_bad_team_sizes(tmp_path):
     assert done.returncode != 0 and "team sizes" in done.stderr and "Traceback" not in done.stderr
 
 
-def test_demo_runs_every_method_and_writes_the_report(tmp_path):
-    done = cli("demo", "--drones", "2", "--tf", "10", "--seed", "4", "--out", str(tmp_path))
+def test_episode_all_runs_every_method_in_process_and_writes_the_report(tmp_path):
+    done = cli("episode", "--method", "all", "--drones", "2", "--tf", "10", "--seed", "4", "--gif", "--out", str(tmp_path))
     assert done.returncode == 0, done.stderr
     summary = json.loads((tmp_path / "summary.json").read_text())
     methods = [e["method"] for e in summary["episodes"]]
     assert methods == ["ergodic-baseline", "ergodic-mask", "ergodic-shannon", "lawnmower", "greedy"]
+    assert [json.loads(line)["method"] for line in done.stdout.splitlines()] == methods
     assert all(0 <= e["uncertainty_reduction_pct"] <= 100 for e in summary["episodes"])
     assert (tmp_path / "episode.gif").stat().st_size > 0
     assert sorted(p.name for p in (tmp_path / "missions").iterdir()) == ["drone_01.plan", "drone_02.plan"]
-    assert str(tmp_path) in done.stdout
+
+
+def _alive(pid: int) -> bool:
+    """Whether process ``pid`` exists and is not a zombie."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] not in ("Z", "X")
+    except (OSError, IndexError):
+        return False
+
+
+def _descendants(pid: int) -> set[int]:
+    """Every process below ``pid`` (read from /proc)."""
+    parents: dict[int, int] = {}
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                parents[int(entry.name)] = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            except (OSError, IndexError):
+                continue
+    found, frontier = set(), {pid}
+    while frontier:
+        frontier = {child for child, parent in parents.items() if parent in frontier} - found
+        found |= frontier
+    return found
+
+
+def test_demo_runs_the_loop_through_the_service_and_writes_the_report(tmp_path):
+    command = [sys.executable, "-m", "mission_service.cli", "demo", "--drones", "2", "--tf", "30", "--tu", "10",
+               "--seed", "4", "--out", str(tmp_path)]
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    seen: set[int] = set()
+    while process.poll() is None:  # note every process it starts: the service's workers, the swarm
+        seen |= _descendants(process.pid)
+        time.sleep(0.2)
+    out, err = process.communicate(timeout=10)
+    assert process.returncode == 0, err
+    assert len(seen) >= 5  # 2 workers, 2 drones, the world
+    deadline = time.monotonic() + 5
+    while left := [pid for pid in seen if _alive(pid)]:
+        assert time.monotonic() < deadline, f"it left processes running: {left}"
+        time.sleep(0.05)
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert (summary["state"], summary["method"], summary["drones"], summary["t_final_s"]) == (
+        "finished", "ergodic-shannon", 2, 30.0)
+    assert 0 < summary["uncertainty_reduction_pct"] < 100 and summary["replans"] == 3
+    assert summary["observations"]["measurements"] >= 0.95 * 2 * 30
+    for name in ("initial.png", "uncertainty.png", "final_map.png"):
+        assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert (tmp_path / "run.gif").read_bytes()[:6] == b"GIF89a"
+    missions = sorted((tmp_path / "missions").iterdir())
+    assert [p.name for p in missions] == ["drone_01.plan", "drone_02.plan"]
+    assert json.loads(missions[0].read_text())["mission"]["items"]
+    assert f"report written to {tmp_path.resolve()}" in out and "100%" in err
