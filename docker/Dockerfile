@@ -9,7 +9,7 @@ COPY sim ./sim
 COPY protocols ./protocols
 RUN pip install .
 
-RUN useradd --create-home --uid 1000 mission
+RUN useradd --create-home --uid 1000 mission && mkdir /data && chown mission:mission /data
 USER mission
 WORKDIR /home/mission
 ENTRYPOINT ["mission-service"]

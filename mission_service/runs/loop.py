@@ -308,7 +308,8 @@ class RunLoop:
         if not active:
             raise RunError("every drone of the run was lost")
         r = self.request
-        key = str(uuid.UUID(self.id).hex) if r.swarm == "own" else r.zenoh_scenario
+        key = uuid.UUID(self.id).hex if r.swarm == "own" else r.zenoh_scenario
+        assert key is not None
         self.link = link = SwarmLink(self.n_drones, active, key,
                                      LinkTiming(timeout_s=self.service.settings.mavlink_timeout_s,
                                                 retries=self.service.settings.mavlink_retries))
@@ -319,7 +320,7 @@ class RunLoop:
             await asyncio.to_thread(link.launch, truth, speedup=r.speedup, home=self.home,
                                     sensor_radius_m=self.sensor.radius)
         else:
-            assert r.zenoh is not None and r.mavlink_base_port is not None
+            assert r.zenoh is not None and r.mavlink_host is not None and r.mavlink_base_port is not None
             await asyncio.to_thread(link.connect, r.zenoh, r.mavlink_host, r.mavlink_base_port)
         self._swarm_info = {"mode": link.mode, "zenoh": link.endpoint, "zenoh_scenario": key,
                             "mavlink_host": link.mavlink_host, "mavlink_base_port": link.mavlink_base_port,

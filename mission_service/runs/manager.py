@@ -16,6 +16,7 @@ from contextlib import asynccontextmanager, contextmanager
 
 from fastapi import FastAPI
 
+from mission_service.runs.config import SwarmSettings, external_addresses
 from mission_service.runs.loop import RunLoop, initial_progress, run_public
 from mission_service.runs.schemas import TERMINAL, RunCreate
 from mission_service.runs.store import UNFINISHED, RunRow, RunStore
@@ -55,6 +56,7 @@ class RunManager:
         self.service = service
         self.store = RunStore(service.storage)
         self.events = RunEvents()
+        self.swarm = SwarmSettings()
         self._loops: dict[str, RunLoop] = {}
 
     async def resume(self) -> None:
@@ -91,6 +93,11 @@ class RunManager:
             raise Conflict(f"scenario {scenario_id} has a run in progress (its map is the run's belief)")
         request = body.model_dump(mode="json")
         request["drones"] = drones
+        if body.swarm == "external":
+            try:
+                request.update(external_addresses(body, self.swarm))
+            except ValueError as exc:
+                raise InputError(("body", "swarm"), str(exc)) from None
         row = await asyncio.to_thread(self.store.insert, str(uuid.uuid4()), scenario_id, request,
                                       initial_progress(spec, drones))
         self._loops[row.id] = RunLoop(self, row, spec)

@@ -33,7 +33,9 @@ class RunCreate(Model):
     its targets and its smoke forecast, simulated first when it has none) on free ports
     of 127.0.0.1, with its own Zenoh listener. With ``swarm: "external"`` it connects to
     an already running ``mission-service swarm`` instead: its Zenoh endpoint, MAVLink
-    base port (drone i on UDP base + i, system id i + 1) and scenario key name.
+    base port (drone i on UDP base + i, system id i + 1) and scenario key name, from the
+    request or the ``MISSION_SERVICE_SWARM_*`` settings
+    (:class:`~mission_service.runs.config.SwarmSettings`).
     """
 
     scenario_id: uuid.UUID
@@ -47,13 +49,15 @@ class RunCreate(Model):
     modes: int = Field(default=5, ge=1, le=MAX_MODES, description="Fourier modes per axis")
     swarm: Literal["own", "external"] = Field(default="own",
                                               description="launch a simulated swarm, or use a running one")
-    zenoh: str | None = Field(default=None, description="external swarm: its Zenoh endpoint, tcp/HOST:PORT")
-    mavlink_base_port: int | None = Field(default=None, ge=1, le=65535,
-                                          description="external swarm: drone i on UDP base + i")
-    mavlink_host: str = Field(default="127.0.0.1", max_length=253,
-                              description="external swarm: the autopilots' address")
-    zenoh_scenario: str = Field(default="default", max_length=64,
-                                description="external swarm: the scenario name in its Zenoh keys (its --scenario)")
+    zenoh: str | None = Field(default=None, description="external swarm: its Zenoh endpoint, tcp/HOST:PORT "
+                                                        "(default MISSION_SERVICE_SWARM_ZENOH)")
+    mavlink_base_port: int | None = Field(default=None, ge=1, le=65535, description="external swarm: drone i on UDP "
+                                          "base + i (default MISSION_SERVICE_SWARM_MAVLINK_BASE_PORT)")
+    mavlink_host: str | None = Field(default=None, max_length=253, description="external swarm: the autopilots' "
+                                     "address (default MISSION_SERVICE_SWARM_MAVLINK_HOST, else 127.0.0.1)")
+    zenoh_scenario: str | None = Field(default=None, max_length=64, description="external swarm: the scenario name "
+                                       "in its Zenoh keys, its --scenario (default MISSION_SERVICE_SWARM_SCENARIO, "
+                                       "else \"default\")")
 
     model_config = ConfigDict(json_schema_extra={"examples": [
         {"scenario_id": "3f2b8c1e-0000-4000-8000-000000000000", "drones": 5, "method": "ergodic-shannon",
@@ -69,15 +73,14 @@ class RunCreate(Model):
 
     @field_validator("zenoh_scenario")
     @classmethod
-    def _key(cls, value: str) -> str:
-        return check_scenario(value)
+    def _key(cls, value: str | None) -> str | None:
+        return None if value is None else check_scenario(value)
 
     @model_validator(mode="after")
-    def _external_needs_addresses(self) -> RunCreate:
-        if self.swarm == "external" and (self.zenoh is None or self.mavlink_base_port is None):
-            raise ValueError("an external swarm needs zenoh and mavlink_base_port")
-        if self.swarm == "own" and (self.zenoh is not None or self.mavlink_base_port is not None):
-            raise ValueError("zenoh and mavlink_base_port are for an external swarm (swarm: external)")
+    def _addresses_are_for_an_external_swarm(self) -> RunCreate:
+        given = (self.zenoh, self.mavlink_base_port, self.mavlink_host, self.zenoh_scenario)
+        if self.swarm == "own" and any(v is not None for v in given):
+            raise ValueError("zenoh, mavlink_* and zenoh_scenario are for an external swarm (swarm: external)")
         return self
 
 

@@ -8,6 +8,7 @@ import pytest
 from pydantic import ValidationError
 
 from mission_service.planning.episode import METHODS
+from mission_service.runs.config import SwarmSettings, external_addresses
 from mission_service.runs.schemas import Method, RunCreate
 
 SCENARIO = "3f2b8c1e-0000-4000-8000-000000000000"
@@ -24,11 +25,10 @@ def test_every_method_of_the_in_process_loop_can_run() -> None:
 
 
 @pytest.mark.parametrize("body, fragment", [
-    ({"swarm": "external"}, "external swarm needs"),
-    ({"swarm": "external", "zenoh": "tcp/127.0.0.1:7447"}, "external swarm needs"),
     ({"zenoh": "tcp/127.0.0.1:7447", "mavlink_base_port": 14540}, "for an external swarm"),
+    ({"zenoh_scenario": "ext"}, "for an external swarm"),
     ({"swarm": "external", "zenoh": "127.0.0.1:7447", "mavlink_base_port": 14540}, "Zenoh endpoint"),
-    ({"zenoh_scenario": "a/b"}, "scenario name"),
+    ({"swarm": "external", "zenoh_scenario": "a/b"}, "scenario name"),
     ({"method": "spiral"}, "method"),
     ({"t_final_s": 0.5}, "t_final_s"),
     ({"speedup": 0}, "speedup"),
@@ -37,3 +37,18 @@ def test_every_method_of_the_in_process_loop_can_run() -> None:
 def test_bad_requests_are_refused(body: dict, fragment: str) -> None:
     with pytest.raises(ValidationError, match=fragment):
         RunCreate(scenario_id=SCENARIO, **body)
+
+
+def test_an_external_swarm_comes_from_the_request_or_the_settings(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("MISSION_SERVICE_SWARM_ZENOH", "tcp/127.0.0.1:7447")
+    monkeypatch.setenv("MISSION_SERVICE_SWARM_MAVLINK_BASE_PORT", "14540")
+    settings = SwarmSettings()
+    external = RunCreate(scenario_id=SCENARIO, swarm="external")
+    assert external_addresses(external, settings) == {
+        "zenoh": "tcp/127.0.0.1:7447", "mavlink_base_port": 14540, "mavlink_host": "127.0.0.1",
+        "zenoh_scenario": "default"}
+    told = RunCreate(scenario_id=SCENARIO, swarm="external", zenoh="tcp/127.0.0.1:9000", zenoh_scenario="s1")
+    assert external_addresses(told, settings)["zenoh"] == "tcp/127.0.0.1:9000"
+    assert external_addresses(told, settings)["zenoh_scenario"] == "s1"
+    with pytest.raises(ValueError, match="MISSION_SERVICE_SWARM_ZENOH"):
+        external_addresses(external, SwarmSettings(zenoh=None, mavlink_base_port=14540))

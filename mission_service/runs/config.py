@@ -1,0 +1,63 @@
+"""Where an external swarm is, for runs that ask for one without saying.
+
+Read from ``MISSION_SERVICE_SWARM_*`` environment variables (docker/compose.yaml sets them
+to its ``swarm`` service), so ``POST /runs {"scenario_id": ..., "swarm": "external"}`` is
+enough there; a request's own ``zenoh``, ``mavlink_host``, ``mavlink_base_port`` and
+``zenoh_scenario`` win.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from pydantic import Field, field_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+from protocols.zenoh.keys import check_scenario
+from protocols.zenoh.session import parse_endpoint
+
+if TYPE_CHECKING:
+    from mission_service.runs.schemas import RunCreate
+
+
+class SwarmSettings(BaseSettings):
+    """The external swarm's addresses.
+
+    Attributes
+    ----------
+    zenoh : its Zenoh endpoint (a router, or its world with ``--listen``).
+    mavlink_host : the address its autopilots bind.
+    mavlink_base_port : drone i's autopilot is on UDP ``base + i``.
+    scenario : the scenario name in its Zenoh keys (its ``--scenario``).
+    """
+
+    model_config = SettingsConfigDict(env_prefix="MISSION_SERVICE_SWARM_", extra="ignore")
+
+    zenoh: str | None = None
+    mavlink_host: str = "127.0.0.1"
+    mavlink_base_port: int | None = Field(default=None, ge=1, le=65535)
+    scenario: str = "default"
+
+    @field_validator("zenoh")
+    @classmethod
+    def _endpoint(cls, value: str | None) -> str | None:
+        return None if value is None else parse_endpoint(value)
+
+    @field_validator("scenario")
+    @classmethod
+    def _key(cls, value: str) -> str:
+        return check_scenario(value)
+
+
+def external_addresses(body: RunCreate, settings: SwarmSettings) -> dict:
+    """The external swarm's ``zenoh``, ``mavlink_base_port``, ``mavlink_host`` and
+    ``zenoh_scenario``: the request's, else the settings'; ValueError if one is missing."""
+    found = {"zenoh": body.zenoh or settings.zenoh,
+             "mavlink_base_port": body.mavlink_base_port or settings.mavlink_base_port,
+             "mavlink_host": body.mavlink_host or settings.mavlink_host,
+             "zenoh_scenario": body.zenoh_scenario or settings.scenario}
+    missing = [f"{name} (or MISSION_SERVICE_SWARM_{setting})" for name, setting in
+               (("zenoh", "ZENOH"), ("mavlink_base_port", "MAVLINK_BASE_PORT")) if found[name] is None]
+    if missing:
+        raise ValueError(f"an external swarm needs {' and '.join(missing)}")
+    return found
