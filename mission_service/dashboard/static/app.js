@@ -91,6 +91,8 @@ function renderControls() {
   for (const field of ui.runForm.elements) field.disabled = active;
   ui.start.disabled = active || !ui.scenario.value;
   ui.stop.disabled = !active;
+  const followed = ui.run.selectedOptions[0];
+  if (state.run && followed?.value === state.run.id) followed.textContent = runLabel(state.run);
 }
 
 function renderFacts() {
@@ -207,6 +209,11 @@ function optionOf(value, text) {
   return option;
 }
 
+function runLabel(run) {
+  const name = state.scenarios.get(run.scenario_id)?.name || run.scenario_id.slice(0, 8);
+  return `${name}: ${run.method}, ${run.state} (${run.id.slice(0, 8)})`;
+}
+
 function scenarioLabel(s) {
   return `${s.name || "unnamed"} (${s.id.slice(0, 8)}): ${s.n_drones} drones, ${s.extent[0]} x ${s.extent[1]} m`;
 }
@@ -224,10 +231,7 @@ async function refreshLists() {
   ui.scenario.replaceChildren(...[...state.scenarios.values()].map((s) => optionOf(s.id, scenarioLabel(s))));
   if (state.scenarios.has(chosen)) ui.scenario.value = chosen;
   const followed = ui.run.value;
-  ui.run.replaceChildren(optionOf("", "None"), ...state.runs.map((r) => {
-    const name = state.scenarios.get(r.scenario_id)?.name || r.scenario_id.slice(0, 8);
-    return optionOf(r.id, `${name}: ${r.method}, ${r.state} (${r.id.slice(0, 8)})`);
-  }));
+  ui.run.replaceChildren(optionOf("", "None"), ...state.runs.map((r) => optionOf(r.id, runLabel(r))));
   ui.run.value = state.runs.some((r) => r.id === followed) ? followed : "";
   if (ui.scenario.value !== chosen) chooseScenario();
   else scheduleRender();
@@ -286,7 +290,7 @@ function follow(run) {
   adoptRun(run);
   if (!state.runs.some((r) => r.id === run.id)) {
     state.runs.push(run);
-    ui.run.append(optionOf(run.id, `${run.method}, ${run.state} (${run.id.slice(0, 8)})`));
+    ui.run.append(optionOf(run.id, runLabel(run)));
   }
   ui.run.value = run.id;
   if (state.scenarios.has(run.scenario_id)) ui.scenario.value = run.scenario_id;
