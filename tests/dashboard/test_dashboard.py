@@ -16,7 +16,7 @@ from urllib.parse import urlsplit
 
 import httpx
 import pytest
-from conftest import VIEWPORT, Visit
+from dashboard_helpers import VIEWPORT, Visit
 from playwright.sync_api import expect
 from service_helpers import HOME, TOKEN, Server
 

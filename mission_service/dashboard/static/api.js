@@ -43,7 +43,7 @@ async function failure(response) {
   return new ApiError(response.status, detail);
 }
 
-export async function request(method, path, body) {
+async function request(method, path, body) {
   const init = { method, headers: headers("application/json") };
   if (body !== undefined) {
     init.headers["Content-Type"] = "application/json";
