@@ -7,18 +7,20 @@
    and MAVLink.
 2. *Start*: plan from the drones' positions (the service's planner in its worker pool:
    :meth:`MissionService.plan_from` for the ergodic methods, lawnmower and greedy as
-   the in-process loop runs them), upload each drone a timed mission
-   (:mod:`mission_service.runs.missions`), launch the world (own swarm: sim time starts
-   now, when the team is ready), arm and start every drone. Run time 0 is that moment.
+   the in-process loop runs them); every drone takes off where it stands, the world is
+   launched (own swarm: sim time starts when the team is ready), and once all are at
+   their altitude each drone's timed mission goes up (:mod:`mission_service.runs.missions`):
+   run time 0 is when it is on board.
 3. *Fly*: every 0.1 s wall, drain the ingest (exactly once by sequence numbers, malformed
    and out-of-order samples counted and dropped), bin the observations one per drone per
    step of 1 s (:mod:`mission_service.runs.steps`) and apply each closed step with the
    paper's rule V <- prod (1 - m w) V, then reset the peaks of the targets that moved.
    Every ``t_update_s`` (after that step's measurements), and at once when a drone's
-   liveliness token goes, re-plan: from the drones' reported positions, advanced along
-   their current plans by the expected re-plan latency (so the new plan starts where
-   they will be when it is on board, not behind them), on the EID of the current map
-   and forecast frame; then :meth:`Vehicle.replace_mission` for every drone in flight.
+   liveliness token goes, re-plan on the EID of the current map and forecast frame: a few
+   seconds ahead (the re-plan latency seen so far, with a margin), from where each drone
+   will be by then (its reported position moved along its plan); then
+   :meth:`Vehicle.replace_mission` puts the rest of its old plan up to that point and the
+   new plan on board, so it keeps its schedule.
 4. *End* at ``t_final_s``: stored, streamed, the launched swarm stopped by pid.
 
 Progress is stored (with the map, in one transaction) about every second, so a service
@@ -282,8 +284,8 @@ class RunLoop:
             forecast = await asyncio.to_thread(self.service.forecast, self.scenario_id)
         except NotFound:
             duration = float(self.request.t_final_s)
-            body = schemas.ForecastSimulate(duration_s=duration,
-                                            n_frames=min(schemas.MAX_FRAMES, int(duration // FORECAST_FRAME_S) + 2))
+            frames = max(2, min(schemas.MAX_FRAMES, int(duration // FORECAST_FRAME_S) + 1))
+            body = schemas.ForecastSimulate(duration_s=duration, n_frames=frames)
             forecast = await asyncio.to_thread(self.service.simulate_forecast, self.scenario_id, body)
         while forecast.status == "running":
             await asyncio.sleep(0.2)

@@ -111,7 +111,7 @@ def test_a_run_flies_the_loop_and_streams_each_replan(server: Server, api: httpx
     assert all(set(r["plans"]) == {"0", "1", "2"} and all(len(p) == 20 for p in r["plans"].values())
                for r in replans)
     assert [r["sim_time_s"] for r in replans][0] == 0.0
-    assert all(k * 10 < r["sim_time_s"] <= k * 10 + 10 for k, r in enumerate(replans[1:], 1))
+    assert all(k * 10 < r["sim_time_s"] < k * 10 + 20 for k, r in enumerate(replans[1:], 1))  # ahead, in the horizon
     progress = events.of("progress")
     assert len(progress) >= 5 and {d["id"] for d in progress[-1]["drones"]} == {0, 1, 2}
     assert all(p["drones"][0]["state"] in ("starting", "flying") for p in progress)
@@ -214,8 +214,14 @@ def test_an_external_swarm_bad_samples_are_counted_and_dropped_and_each_observat
             session.put(key, encode(stale))  # 1 from an older boot
             grab.undeclare()
             run = wait_run(api, run_id, lambda r: r["state"] in TERMINAL)
-            wire_seen = [o for o in [*real, *witness.drain()] if isinstance(o, Observation)]
-        for o in wire_seen:
+            last = {d["id"]: d["observations"]["last_seq"] for d in run["drones"]}
+            seen = [o for o in real if isinstance(o, Observation)]
+            deadline = time.monotonic() + 10
+            while any(max((o.seq for o in seen if o.drone_id == i), default=-1) < last[i] for i in last):
+                assert time.monotonic() < deadline, "the witness saw less than the service took in"
+                seen += [o for o in witness.drain() if isinstance(o, Observation)]
+                time.sleep(0.05)
+        for o in seen:
             wire[o.drone_id].append((o.boot, o.seq))
     finally:
         session.close()
