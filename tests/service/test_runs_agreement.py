@@ -18,10 +18,10 @@ where real processes must:
   start cold), and starts a metre apart can lead IPOPT to another local optimum.
 
 Measured, service minus reference, percentage points of reduction, seeds 0-3 (2 runs each):
-lawnmower -2.2 to +1.2 (paths fixed in time: only the first two causes); ergodic-shannon
--5.9 to +6.2 (all four); greedy -7.2 to -5.7, not tested here: flying straight at full
+lawnmower -1.7 to +1.3 (paths fixed in time: only the first two causes); ergodic-shannon
+-5.9 to +4.6 (all four); greedy -7.2 to -3.7, not tested here: flying straight at full
 speed through the argmax cells with a 1 m footprint, it loses most to the first two (the
-reference held at 0.2-0.3 s of jitter loses 2-3 points, the nearest frame 1-3 points).
+reference itself loses 2-3 points to 0.2-0.3 s of timing jitter, and 1-3 to the nearest frame).
 Tolerances: 3 points for the lawnmower, 8 for the ergodic planner.
 """
 
