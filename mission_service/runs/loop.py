@@ -76,7 +76,8 @@ FORECAST_FRAME_S = 5.0
 """Frame spacing of a forecast the run simulates for a scenario that has none."""
 LATENCY_MARGIN = 1.25
 """Re-plans start the plan this many expected latencies ahead (plus a step)."""
-OBSERVATION_COUNTERS = ("applied", "malformed", "duplicates", "out_of_order", "missing")
+INGEST_COUNTERS = ("malformed", "duplicates", "out_of_order", "missing")
+"""What the ingest refused or found missing; ``applied`` counts what the loop took from it."""
 
 
 class RunError(RuntimeError):
@@ -138,7 +139,7 @@ def initial_progress(spec: dict, n_drones: int) -> dict:
               for i, (x, y) in enumerate(spec["starts"][:n_drones])]
     return {"sim_time_s": 0.0, "step": 0, "replans": 0, "failed_replans": 0, "initial_uncertainty": None,
             "totals": [], "drones": drones, "targets": {}, "latency_s": None, "replan_timings": [],
-            "observations": dict.fromkeys((*OBSERVATION_COUNTERS, "measurements", "late"), 0),
+            "observations": dict.fromkeys(("applied", *INGEST_COUNTERS, "measurements", "late"), 0),
             "swarm": {"mode": "own", "zenoh": None, "zenoh_scenario": "", "mavlink_host": "127.0.0.1",
                       "mavlink_base_port": None, "pids": {}}}
 
@@ -209,6 +210,7 @@ class RunLoop:
         self.timings: list[dict] = list(p["replan_timings"])
         self.counts_base = dict(p["observations"])
         self.measurements = self.counts_base["measurements"]
+        self.applied = self.counts_base["applied"]
         self.binner = StepBinner(lag_s=max(1.0, 0.3 * self.request.speedup), first=p["step"] + 1)
         self.binner.late = self.counts_base["late"]
         self.sim_time = float(p["sim_time_s"])
@@ -439,6 +441,7 @@ class RunLoop:
     def _take_events(self) -> None:
         for event in self._ingest().drain():
             if isinstance(event, Observation):
+                self.applied += 1
                 self._track(event.drone_id).took(event.boot, event.seq)
                 t = self._run_time(event.sim_time_s)
                 if self.t0 is not None and t > self.base:  # not what drones saw before this session began
@@ -649,13 +652,14 @@ class RunLoop:
     def _progress(self) -> dict:
         stats = self.link.ingest.stats if self.link is not None and self.link.ingest is not None else None
         counts = {name: self.counts_base[name] + (getattr(stats, name) if stats is not None else 0)
-                  for name in OBSERVATION_COUNTERS}
+                  for name in INGEST_COUNTERS}
         return {
             "sim_time_s": self.sim_time, "step": self.binner.next - 1, "replans": self.replans,
             "failed_replans": self.failed_replans, "initial_uncertainty": self.initial,
             "totals": [list(t) for t in self.totals], "drones": [t.stored() for t in self.tracks],
             "targets": self.targets, "latency_s": self.latency_s, "replan_timings": self.timings,
-            "observations": {**counts, "measurements": self.measurements, "late": self.binner.late},
+            "observations": {"applied": self.applied, **counts, "measurements": self.measurements,
+                             "late": self.binner.late},
             "swarm": {**self._swarm_info, "pids": self.link.pids if self.link is not None else {}},
         }
 
