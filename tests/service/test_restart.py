@@ -64,7 +64,12 @@ def test_restart_keeps_everything_and_fails_interrupted_jobs(tmp_path):
         workers = child_pids(srv.process.pid)
         assert len(workers) >= 2
         assert srv.stop() in (0, -signal.SIGTERM)  # uvicorn re-raises the signal after its graceful stop
-        assert not [pid for pid in workers if alive(pid)]  # the stop ended its workers
+        # the stop ends its workers (and multiprocessing's resource tracker, which exits once
+        # the server's pipe closes, a moment after the server itself)
+        deadline = time.monotonic() + 5.0
+        while [pid for pid in workers if alive(pid)] and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert not [pid for pid in workers if alive(pid)]
 
         srv.start()
         with srv.client() as api:
