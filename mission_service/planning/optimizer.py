@@ -396,7 +396,6 @@ def plan_ergodic(
     if violation > 1e-3:
         raise PlanningError(f"plan violates its constraints by {violation:.2e} (status {status})")
 
-    x_opt = w[: problem.n_x].reshape(problem.n_state, n * t, order="F")
     u_opt = w[problem.n_x : problem.n_x + problem.n_u].reshape(2, n * (t - 1), order="F")
     controls = _clip_norm(u_opt.reshape(2, n, t - 1).transpose(1, 2, 0), a_max) * scale
     if config.dynamics == "single":
