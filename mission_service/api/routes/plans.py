@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import asyncio
-import json
 import uuid
 from collections.abc import AsyncIterator
 from datetime import UTC, datetime
@@ -15,6 +14,7 @@ from starlette.concurrency import run_in_threadpool
 
 from mission_service.api.deps import LimitDep, OffsetDep, ServiceDep
 from mission_service.api.errors import NOT_FOUND, UNAVAILABLE
+from mission_service.api.sse import sse_event, sse_response
 from mission_service.schemas import JobAccepted, PlanCreate, PlanEvent, PlanPublic, PlansPublic
 from mission_service.service import MissionService, NotFound, plan_event
 from mission_service.storage import PlanRow
@@ -110,10 +110,6 @@ def delete_plan(plan_id: uuid.UUID, service: ServiceDep) -> Response:
     return Response(status_code=status.HTTP_204_NO_CONTENT)
 
 
-def _sse(number: int, event: dict) -> str:
-    return f"id: {number}\nevent: {event['status']}\ndata: {json.dumps(event)}\n\n"
-
-
 async def _stream(service: MissionService, plan_id: str, request: Request) -> AsyncIterator[str]:
     """The plan's state now, then each change, until it has finished (or the stream's time is up)."""
     loop = asyncio.get_running_loop()
@@ -124,7 +120,8 @@ async def _stream(service: MissionService, plan_id: str, request: Request) -> As
         except NotFound:
             return
         number = 0
-        yield _sse(number, plan_event(plan))
+        first = plan_event(plan)
+        yield sse_event(first["status"], first, event_id=number)
         if plan.finished:
             return
         while (left := deadline - loop.time()) > 0:
@@ -138,7 +135,7 @@ async def _stream(service: MissionService, plan_id: str, request: Request) -> As
                 yield ": keep-alive\n\n"
                 continue
             number += 1
-            yield _sse(number, event)
+            yield sse_event(event["status"], event, event_id=number)
             if event["status"] in ("succeeded", "failed"):
                 return
 
@@ -151,8 +148,4 @@ async def _stream(service: MissionService, plan_id: str, request: Request) -> As
 )
 async def plan_events(plan_id: uuid.UUID, service: ServiceDep, request: Request) -> StreamingResponse:
     await run_in_threadpool(service.plan, str(plan_id))
-    return StreamingResponse(
-        _stream(service, str(plan_id), request),
-        media_type="text/event-stream",
-        headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"},
-    )
+    return sse_response(_stream(service, str(plan_id), request))

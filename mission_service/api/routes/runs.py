@@ -8,7 +8,6 @@ on ``app.state.runs``, resumes unfinished runs, and suspends active ones on shut
 from __future__ import annotations
 
 import asyncio
-import json
 import uuid
 from collections.abc import AsyncIterator
 from typing import Annotated
@@ -17,6 +16,7 @@ from fastapi import APIRouter, Depends, Request, Response, status
 from fastapi.responses import StreamingResponse
 
 from mission_service.api.errors import CONFLICT, NOT_FOUND, UNAVAILABLE
+from mission_service.api.sse import sse_event, sse_response
 from mission_service.runs.manager import RunManager, lifespan
 from mission_service.runs.schemas import (
     TERMINAL,
@@ -117,19 +117,15 @@ async def stop_run(run_id: uuid.UUID, runs: RunsDep) -> dict:
     return await runs.stop(str(run_id))
 
 
-def _sse(name: str, data: dict) -> str:
-    return f"event: {name}\ndata: {json.dumps(data)}\n\n"
-
-
 async def _stream(runs: RunManager, run_id: str, request: Request) -> AsyncIterator[str]:
     loop = asyncio.get_running_loop()
     deadline = loop.time() + request.app.state.settings.sse_max_s
     with runs.events.subscribe(run_id) as queue:
         run = await runs.get(run_id)
         if run["state"] in TERMINAL:
-            yield _sse(run["state"], {"state": run["state"], "error": run["error"]})
+            yield sse_event(run["state"], {"state": run["state"], "error": run["error"]})
             return
-        yield _sse(
+        yield sse_event(
             "progress",
             {
                 "sim_time_s": run["sim_time_s"],
@@ -143,7 +139,7 @@ async def _stream(runs: RunManager, run_id: str, request: Request) -> AsyncItera
             except TimeoutError:
                 yield ": keep-alive\n\n"
                 continue
-            yield _sse(name, data)
+            yield sse_event(name, data)
             if name in TERMINAL:
                 return
 
@@ -156,8 +152,4 @@ async def _stream(runs: RunManager, run_id: str, request: Request) -> AsyncItera
 )
 async def run_events(run_id: uuid.UUID, runs: RunsDep, request: Request) -> StreamingResponse:
     await runs.get(str(run_id))
-    return StreamingResponse(
-        _stream(runs, str(run_id), request),
-        media_type="text/event-stream",
-        headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"},
-    )
+    return sse_response(_stream(runs, str(run_id), request))
