@@ -12,8 +12,9 @@ The problem is posed in normalised coordinates z = x / L, L = max(Lx, Ly), so th
   (agent, time) instead of dense. The K^2 lifted rows still couple every state, and past
   about N T K^2 = 25,000 IPOPT's sparse factorisation of them dominates (about 70 ms an
   iteration at N = 10, T = 100, K = 10 here); there a limited-memory (L-BFGS) Hessian on
-  the unlifted metric keeps the KKT system banded and is 3 to 4 times faster at an equal
-  or lower metric. Past K = 6 the same holds (5 agents, T = 40, K = 10: 0.7 s against
+  the unlifted metric keeps the KKT system banded and is faster at an equal metric (on a
+  sum-of-Gaussians map: 1.1 s against 5.2 s, unit-square metric 2.2e-4 against 2.3e-4).
+  Past K = 6 the same holds (5 agents, T = 40, K = 10: 0.7 s against
   8.6 s, metric 10 % higher); ``hessian="auto"`` picks.
 - The solver is built once per problem structure (team size, horizon, modes, dynamics,
   aspect ratio) from SX expressions and cached; each re-plan passes the new coefficients,
