@@ -12,7 +12,6 @@ so a test can count what must arrive and kill it by pid to see it lost.
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 import threading
 import time
@@ -20,6 +19,7 @@ from collections.abc import Sequence
 
 from protocols.zenoh.publishers import DroneLink
 from protocols.zenoh.session import open_client, parse_endpoint
+from sim._process import stop_on_signals
 
 
 def publish_burst(link: DroneLink, rate_hz: float, count: int, stop: threading.Event) -> int:
@@ -47,9 +47,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--delay", type=float, default=0.5, help="wall seconds between ready and the first message")
     parser.add_argument("--linger", type=float, default=3600.0, help="wall seconds to keep the token after")
     args = parser.parse_args(argv)
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+    stop = stop_on_signals()
     count = args.count if args.count is not None else round(args.rate * args.seconds)
     session = open_client(args.zenoh)
     try:

@@ -23,7 +23,6 @@ import argparse
 import logging
 import os
 import queue
-import signal
 import sys
 import threading
 import time
@@ -37,6 +36,7 @@ from protocols.zenoh import keys
 from protocols.zenoh.messages import Clock, MessageError, TargetMoved, decode
 from protocols.zenoh.publishers import DroneLink
 from protocols.zenoh.session import open_client, parse_endpoint
+from sim._process import stop_on_signals, wait_while_parent_lives
 from sim.autopilot import SimulatedAutopilot
 from sim.forecast import SmokeForecast
 from sim.sensor import Sensor
@@ -273,9 +273,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run one drone until SIGINT or SIGTERM, or until the parent process goes away."""
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format=f"drone {args.id}: %(message)s")
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+    stop = stop_on_signals()
     parent = os.getppid()
     truth = Truth.load(args.truth)
     session = open_client(args.zenoh)
@@ -286,8 +284,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             sensor=Sensor(radius=args.sensor_radius), min_altitude_m=args.min_altitude,
         )
         with drone:
-            while not stop.wait(0.5) and os.getppid() == parent:
-                pass
+            wait_while_parent_lives(stop, parent)
     finally:
         session.close()
     return 0

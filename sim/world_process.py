@@ -19,7 +19,6 @@ from __future__ import annotations
 import argparse
 import os
 import queue
-import signal
 import sys
 import threading
 import time
@@ -31,6 +30,7 @@ import zenoh
 from protocols.zenoh import keys
 from protocols.zenoh.publishers import WorldLink
 from protocols.zenoh.session import open_client, open_hub, parse_endpoint
+from sim._process import stop_on_signals, wait_while_parent_lives
 from sim.truth import Truth
 from sim.world import move_targets
 
@@ -168,17 +168,14 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the world until SIGINT or SIGTERM, or until the parent process goes away."""
     args = build_parser().parse_args(argv)
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+    stop = stop_on_signals()
     parent = os.getppid()
     truth = Truth.load(args.truth)
     session = open_hub(args.zenoh) if args.listen else open_client(args.zenoh)
     try:
         with WorldClock(truth, args.scenario, session, speedup=args.speedup, step_s=args.step,
                         start_timeout_s=args.start_timeout):
-            while not stop.wait(0.5) and os.getppid() == parent:
-                pass
+            wait_while_parent_lives(stop, parent)
     finally:
         session.close()
     return 0

@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import signal
 import sys
-import threading
 
 from protocols.zenoh.session import parse_endpoint
+from sim._process import stop_on_signals
 from sim.drone import parse_home
 from sim.swarm import DEFAULT_HOME, Swarm, SwarmConfig, seeded_truth
 
@@ -73,9 +72,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+    stop = stop_on_signals()
     config = SwarmConfig(
         scenario=args.scenario, endpoint=args.zenoh, listen=args.listen,
         mavlink_base_port=args.mavlink_base_port, mavlink_host=args.mavlink_host,
