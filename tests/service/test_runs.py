@@ -30,15 +30,10 @@ TERMINAL = ("finished", "failed", "stopped")
 
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
+    """A service of this module's own (runs hold their scenarios); conftest's ``api`` uses it."""
     srv = Server(tmp_path_factory.mktemp("runs")).start()
     yield srv
     srv.stop()
-
-
-@pytest.fixture
-def api(server: Server) -> Iterator[httpx.Client]:
-    with server.client() as client:
-        yield client
 
 
 def scenario(api: httpx.Client, **options) -> dict:
