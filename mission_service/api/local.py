@@ -38,11 +38,12 @@ from mission_service.core.config import Settings
 
 
 class ServiceError(RuntimeError):
-    """The service answered with an error status; ``status`` and ``detail`` say which."""
+    """The service answered with an error status: ``status``, ``detail`` and the whole ``problem``
+    (its RFC 9457 problem details; for a 422, ``problem["errors"]`` lists the fields at fault)."""
 
-    def __init__(self, status: int, detail: Any) -> None:
+    def __init__(self, status: int, detail: str, problem: dict[str, Any] | None = None) -> None:
         super().__init__(f"HTTP {status}: {detail}")
-        self.status, self.detail = status, detail
+        self.status, self.detail, self.problem = status, detail, problem or {}
 
 
 class Client:
@@ -63,10 +64,12 @@ class Client:
             return urllib.request.urlopen(request, timeout=timeout_s or self.timeout_s, context=self.context)
         except urllib.error.HTTPError as exc:
             try:
-                detail = json.loads(exc.read()).get("detail")
+                problem = json.loads(exc.read())
             except ValueError:
-                detail = exc.reason
-            raise ServiceError(exc.code, detail) from None
+                problem = None
+            if not isinstance(problem, dict):
+                raise ServiceError(exc.code, str(exc.reason)) from None
+            raise ServiceError(exc.code, str(problem.get("detail", exc.reason)), problem) from None
 
     def get(self, path: str) -> Any:
         with self._open("GET", path) as response:

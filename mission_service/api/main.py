@@ -16,6 +16,7 @@ from contextlib import AbstractAsyncContextManager, AsyncExitStack, asynccontext
 
 from fastapi import APIRouter, FastAPI
 from fastapi.openapi.utils import get_openapi
+from fastapi.routing import APIRoute
 
 from mission_service import __version__
 from mission_service.api import errors
@@ -30,7 +31,16 @@ DESCRIPTION = """Mission planning for drone swarms searching a wildfire: scenari
 maps and smoke forecasts, expected information distributions, multi-agent ergodic plans as jobs,
 MAVLink missions and vehicles. Units: metres, seconds, degrees. Grids are `shape` [ny, nx] and a flat
 row-major `values` list indexed [y, x] (row 0 is the south edge). Requests that change state need
-`Authorization: Bearer <token>`."""
+`Authorization: Bearer <token>`. Errors are RFC 9457 problem details (`application/problem+json`: type,
+title, status, detail; a 422 lists the fields at fault in `errors`). Lists page alike: `?offset=&limit=`,
+answered as `data`, `count` (the whole list's), `offset` and `limit`."""
+
+
+def operation_id(route: APIRoute) -> str:
+    """A route's OpenAPI operation id: its function's name in camelCase, ``read_`` spelt ``get``
+    (``read_scenario`` -> ``getScenario``), so that generated clients read well."""
+    verb, *rest = route.name.split("_")
+    return ("get" if verb == "read" else verb) + "".join(word.capitalize() for word in rest)
 
 
 def create_app(
@@ -58,7 +68,11 @@ def create_app(
             await asyncio.to_thread(service.close)
 
     app = FastAPI(
-        title="Wildfire ergodic search mission service", version=__version__, description=DESCRIPTION, lifespan=lifespan
+        title="Wildfire ergodic search mission service",
+        version=__version__,
+        description=DESCRIPTION,
+        lifespan=lifespan,
+        generate_unique_id_function=operation_id,
     )
     app.state.settings = settings
     errors.install(app)
@@ -72,7 +86,8 @@ def create_app(
     def openapi() -> dict:
         if app.openapi_schema is None:
             schema = get_openapi(title=app.title, version=app.version, description=app.description, routes=app.routes)
-            app.openapi_schema = document_guard(schema, auth=token is not None, protect_reads=settings.protect_reads)
+            schema = document_guard(schema, auth=token is not None, protect_reads=settings.protect_reads)
+            app.openapi_schema = errors.document_problems(schema)
         return app.openapi_schema
 
     app.openapi = openapi  # type: ignore[method-assign]

@@ -19,6 +19,9 @@ from starlette.datastructures import Headers
 from starlette.exceptions import HTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
+from mission_service.api.errors import problem_body
+from mission_service.schemas import PROBLEM_MEDIA_TYPE
+
 OPEN_PATHS = frozenset({"/healthz", "/readyz", "/openapi.json", "/docs", "/docs/oauth2-redirect", "/redoc", "/"})
 OPEN_PREFIXES = ("/static/",)
 """With ``OPEN_PATHS``: open even when reads are protected (health, the API docs, the dashboard's
@@ -35,15 +38,15 @@ def requires_token(method: str, path: str, *, protect_reads: bool) -> bool:
     return method.upper() not in READ_METHODS or protect_reads
 
 
-def _json_response(
+def _problem_response(
     status: int, detail: str, extra_headers: Sequence[tuple[bytes, bytes]] = ()
 ) -> tuple[Message, Message]:
-    body = json.dumps({"detail": detail}).encode()
+    body = json.dumps(problem_body(status, detail)).encode()
     start = {
         "type": "http.response.start",
         "status": status,
         "headers": [
-            (b"content-type", b"application/json"),
+            (b"content-type", PROBLEM_MEDIA_TYPE.encode()),
             (b"content-length", str(len(body)).encode()),
             *extra_headers,
         ],
@@ -71,7 +74,7 @@ class GuardMiddleware:
         if self.token is not None and requires_token(scope["method"], scope["path"], protect_reads=self.protect_reads):
             scheme, _, credentials = headers.get("authorization", "").partition(" ")
             if scheme.lower() != "bearer" or not secrets.compare_digest(credentials.strip().encode(), self.token):
-                for message in _json_response(401, UNAUTHORIZED, [(b"www-authenticate", b"Bearer")]):
+                for message in _problem_response(401, UNAUTHORIZED, [(b"www-authenticate", b"Bearer")]):
                     await send(message)
                 return
         limit = self.max_body_bytes
@@ -79,7 +82,7 @@ class GuardMiddleware:
         length = headers.get("content-length")
         if length is not None and (not length.isdigit() or int(length) > limit):
             status, detail = (413, too_large) if length.isdigit() else (400, "bad Content-Length")
-            for message in _json_response(status, detail):
+            for message in _problem_response(status, detail):
                 await send(message)
             return
         received = 0
@@ -100,7 +103,7 @@ def document_guard(schema: dict[str, Any], *, auth: bool, protect_reads: bool) -
     """Document what happens before a route runs: 400 (unparsable) and 413 (too large) on
     operations with a body; with ``auth``, the bearer scheme and a 401 on each operation
     :func:`requires_token` protects."""
-    error = {"content": {"application/json": {"schema": {"$ref": "#/components/schemas/ErrorPublic"}}}}
+    error = {"content": {PROBLEM_MEDIA_TYPE: {"schema": {"$ref": "#/components/schemas/Problem"}}}}
     if auth:
         schema.setdefault("components", {}).setdefault("securitySchemes", {})[SCHEME] = {
             "type": "http",

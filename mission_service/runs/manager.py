@@ -121,19 +121,21 @@ class RunManager:
     async def get(self, run_id: str) -> dict:
         return run_public(*await self.row(run_id))
 
-    async def list(self) -> list[dict]:
-        """Every run, oldest first."""
+    async def list(self, offset: int = 0, limit: int | None = None) -> tuple[list[dict], int]:
+        """A page of runs, oldest first: from the ``offset``-th, at most ``limit`` (None: all);
+        and how many runs there are."""
         rows = await asyncio.to_thread(self.store.list)
+        count = len(rows)
         specs: dict[str, ScenarioSpec] = {}
         out = []
-        for row in rows:
+        for row in rows[offset : None if limit is None else offset + limit]:
             loop = self._loops.get(row.id)
             if loop is not None:
                 row = loop.snapshot()
             if row.scenario_id not in specs:
                 specs[row.scenario_id] = await asyncio.to_thread(self.service.scenarios.spec, row.scenario_id)
             out.append(run_public(row, specs[row.scenario_id]))
-        return out
+        return out, count
 
     async def stop(self, run_id: str) -> dict:
         """Stop a run: its loop ends, the swarm it launched is stopped by pid; state ``stopped``."""

@@ -19,6 +19,7 @@ from mission_service.schemas.common import (
     MAX_OBSERVATIONS,
     MAX_SMOKE_GRID,
     MAX_TARGETS,
+    MIN_CELL_M,
     MIN_GRID_SIDE,
     EIDName,
     Extent,
@@ -49,7 +50,6 @@ from mission_service.schemas.forecasts import (
     FramePublic,
 )
 from mission_service.schemas.health import (
-    ErrorPublic,
     Health,
     Readiness,
     finite_or_none,
@@ -77,6 +77,13 @@ from mission_service.schemas.plans import (
     PlanPublic,
     PlanResult,
     PlansPublic,
+)
+from mission_service.schemas.problems import (
+    MAX_ECHO_CHARS,
+    MAX_FIELD_ERRORS,
+    PROBLEM_MEDIA_TYPE,
+    FieldError,
+    Problem,
 )
 from mission_service.schemas.runs import (
     TERMINAL,
@@ -119,7 +126,9 @@ from mission_service.schemas.vehicles import (
 __all__ = [
     "DEFAULT_HOME",
     "MAX_DRONES",
+    "MAX_ECHO_CHARS",
     "MAX_EXTENT_M",
+    "MAX_FIELD_ERRORS",
     "MAX_FIRES",
     "MAX_FRAMES",
     "MAX_GRID_SIDE",
@@ -129,7 +138,9 @@ __all__ = [
     "MAX_OBSERVATIONS",
     "MAX_SMOKE_GRID",
     "MAX_TARGETS",
+    "MIN_CELL_M",
     "MIN_GRID_SIDE",
+    "PROBLEM_MEDIA_TYPE",
     "TERMINAL",
     "XY",
     "Assignment",
@@ -140,8 +151,8 @@ __all__ = [
     "EIDName",
     "EIDPublic",
     "EndEvent",
-    "ErrorPublic",
     "Extent",
+    "FieldError",
     "Fire",
     "ForecastPublic",
     "ForecastSimulate",
@@ -172,6 +183,7 @@ __all__ = [
     "PlanResult",
     "PlansPublic",
     "Point",
+    "Problem",
     "ProgressEvent",
     "Readiness",
     "ReplanEvent",

@@ -23,6 +23,8 @@ MAX_FRAMES = 1000
 MAX_OBSERVATIONS = 2000
 MAX_SMOKE_GRID = 128
 MAX_EXTENT_M = 100_000.0
+MIN_CELL_M = 0.1
+"""The smallest map cell side, metres: finer grids than a drone can resolve only make plans fail."""
 
 EIDName = Literal["baseline", "mask", "shannon"]
 JobStatus = Literal["queued", "running", "succeeded", "failed"]
@@ -44,9 +46,12 @@ class Model(BaseModel):
 
 
 class Page(Model):
-    """A list of resources and how many there are."""
+    """One page of a list: ``data`` (in the subclass), from item ``offset`` on, at most ``limit`` of them,
+    and ``count``, how many there are in all. Every list answers ``?offset=&limit=`` so."""
 
-    count: int
+    count: int = Field(description="items in the whole list")
+    offset: int = Field(description="items skipped before this page")
+    limit: int = Field(description="the most items a page holds")
 
 
 class Home(Model):

@@ -1,4 +1,4 @@
-"""Health, readiness and error models.
+"""Health and readiness models.
 
 Units and conventions: see :mod:`mission_service.schemas`.
 """
@@ -24,12 +24,6 @@ class Readiness(Model):
     storage: bool
     workers: int = Field(description="worker processes up")
     workers_expected: int
-
-
-class ErrorPublic(Model):
-    """An error: what went wrong."""
-
-    detail: str
 
 
 def finite_or_none(value: float) -> float | None:

@@ -224,8 +224,8 @@ class RunPublic(Model):
     updated_at: float
 
 
-class RunsPublic(Model):
-    runs: list[RunPublic]
+class RunsPublic(Page):
+    data: list[RunPublic]
 
 
 class DroneProgress(Model):

@@ -16,6 +16,7 @@ from mission_service.schemas.common import (
     MAX_EXTENT_M,
     MAX_FIRES,
     MAX_TARGETS,
+    MIN_CELL_M,
     Extent,
     Fire,
     Home,
@@ -72,6 +73,11 @@ class ScenarioCreate(Model):
     def _inside_space(self) -> ScenarioCreate:
         lx, ly = self.extent  # a list of two (Lx, Ly), validated
         extent = (lx, ly)
+        ny, nx = self.shape
+        if min(lx / nx, ly / ny) < MIN_CELL_M:
+            raise ValueError(
+                f"extent: cells of {lx / nx:g} x {ly / ny:g} m (extent / shape) are below the {MIN_CELL_M:g} m minimum"
+            )
         for i, t in enumerate(self.targets):
             check_inside(f"targets[{i}]", t.x, t.y, extent)
         for i, f in enumerate(self.fires):
@@ -92,7 +98,7 @@ class ScenarioGenerate(Model):
     name: str = Field(default="", max_length=200)
     n_drones: int = Field(default=5, ge=1, le=MAX_DRONES)
     side: Side = Field(default=100, description="cells a side")
-    cell_size_m: float = Field(default=1.0, gt=0, le=1000, description="metres a cell side")
+    cell_size_m: float = Field(default=1.0, ge=MIN_CELL_M, le=1000, description="metres a cell side")
     n_targets: int = Field(default=8, ge=0, le=MAX_TARGETS)
     moving: bool = False
     n_fires: int = Field(default=1, ge=1, le=MAX_FIRES)

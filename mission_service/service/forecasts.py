@@ -2,15 +2,13 @@
 
 from __future__ import annotations
 
-import io
 import uuid
-import zipfile
-from collections.abc import Sequence
 from concurrent.futures import Future
 
 import numpy as np
 
 from mission_service import schemas
+from mission_service.service.arrays import ArrayLimits, read_npz
 from mission_service.service.context import (
     ServiceContext,
     nearest_frame,
@@ -40,22 +38,22 @@ class Forecasts:
         return row
 
     def upload(self, scenario_id: str, data: bytes) -> ForecastRow:
-        """Replace the forecast with an ``.npz`` of ``density`` (T, ny, nx) and ``times`` (T,) seconds."""
+        """Replace the forecast with an ``.npz`` of ``density`` (T, ny, nx), ``times`` (T,) seconds and
+        optionally ``extent`` (2,) metres; every header is checked before an array is read
+        (:func:`~mission_service.service.arrays.read_npz`)."""
         loc = ("body", "file")
         with self._ctx.storage.session() as s:
             extent = require_spec(s, scenario_id).extent
-        arrays = self._read_npz(data, loc)
-        missing = {"density", "times"} - set(arrays)
-        if missing:
-            raise InputError(loc, f"the .npz lacks {', '.join(sorted(missing))}")
+        cells = self._ctx.settings.max_upload_cells
+        side = (2, schemas.MAX_GRID_SIDE)
+        members = {
+            "density": ArrayLimits(((1, schemas.MAX_FRAMES), side, side), max_cells=cells, layout="(T, ny, nx)"),
+            "times": ArrayLimits(((1, schemas.MAX_FRAMES),), max_cells=schemas.MAX_FRAMES, layout="(T,)"),
+            "extent": ArrayLimits(((2, 2),), max_cells=2, layout="(Lx, Ly)"),
+        }
+        arrays = read_npz(data, loc, members, max_bytes=cells * 8 + 1_000_000, required=("density", "times"))
         density, times = arrays["density"], arrays["times"]
-        if density.ndim != 3 or not 1 <= len(density) <= schemas.MAX_FRAMES:
-            raise InputError(
-                loc, f"density must be (T, ny, nx) with 1 <= T <= {schemas.MAX_FRAMES}, got {list(density.shape)}"
-            )
-        if not all(2 <= n <= schemas.MAX_GRID_SIDE for n in density.shape[1:]):
-            raise InputError(loc, f"density frames must be 2 to {schemas.MAX_GRID_SIDE} cells a side")
-        if "extent" in arrays and not np.allclose(np.asarray(arrays["extent"], dtype=float).reshape(-1), extent):
+        if "extent" in arrays and not np.allclose(arrays["extent"].astype(float), extent):
             raise InputError(loc, f"extent {arrays['extent'].tolist()} differs from the scenario's {list(extent)}")
         if density.dtype not in (np.float32, np.float64):
             density = density.astype(float)
@@ -69,20 +67,6 @@ class Forecasts:
         if row is None:
             raise NotFound(f"no scenario {scenario_id}")
         return row
-
-    def _read_npz(self, data: bytes, loc: Sequence[str]) -> dict[str, np.ndarray]:
-        """The arrays of an ``.npz``, refusing one that would unpack past the cell limit."""
-        limit = self._ctx.settings.max_upload_cells * 8 + 1_000_000
-        try:
-            with zipfile.ZipFile(io.BytesIO(data)) as archive:
-                if sum(info.file_size for info in archive.infolist()) > limit:
-                    raise InputError(loc, f"the .npz unpacks to more than {self._ctx.settings.max_upload_cells} cells")
-            with np.load(io.BytesIO(data), allow_pickle=False) as npz:
-                return {name: npz[name] for name in npz.files}
-        except InputError:
-            raise
-        except (ValueError, OSError, zipfile.BadZipFile, EOFError) as exc:
-            raise InputError(loc, f"not a readable .npz file ({exc})") from None
 
     def simulate(self, scenario_id: str, body: schemas.ForecastSimulate) -> ForecastRow:
         """Start simulating the scenario's smoke as a job; the forecast is ``running`` until it ends."""

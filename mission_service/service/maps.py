@@ -6,7 +6,9 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
+from mission_service import schemas
 from mission_service.planning.belief import UncertaintyMap
+from mission_service.service.arrays import ArrayLimits, read_npy
 from mission_service.service.context import ServiceContext, load_map, require_spec
 from mission_service.service.errors import InputError
 from mission_service.service.storage import MapRow
@@ -42,6 +44,16 @@ class Maps:
                 raise InputError(field, str(exc)) from None
             return belief, s.put_map(scenario_id, belief.layers, belief.peaks, reset=True)
 
+    def replace_file(
+        self, scenario_id: str, data: bytes, *, field: Sequence[str] = ("body", "file")
+    ) -> tuple[UncertaintyMap, MapRow]:
+        """:meth:`replace` with the grid of an ``.npy`` file's bytes, its header checked before
+        the grid is read (:func:`~mission_service.service.arrays.read_npy`)."""
+        side = (schemas.MIN_GRID_SIDE, schemas.MAX_GRID_SIDE)
+        limits = ArrayLimits((side, side), max_cells=self._ctx.settings.max_upload_cells, layout="(ny, nx)")
+        grid = read_npy(data, field, limits)
+        return self.replace(scenario_id, grid.astype(float), field=field)
+
     def apply_observations(
         self, scenario_id: str, positions: np.ndarray, visibility: np.ndarray
     ) -> tuple[UncertaintyMap, MapRow]:
@@ -49,7 +61,7 @@ class Maps:
 
         ``positions`` (K, 2) metres, ``visibility`` (K,) the measured m_i in [0, 1], w_i the
         footprint of the scenario's sensor (:class:`sim.sensor.Sensor`) at position i.
-        Positions outside the space observe only the cells within the sensor's reach.
+        Every position must lie inside the map, [0, Lx] x [0, Ly]; InputError names the first that does not.
         """
         positions = np.asarray(positions, dtype=float).reshape(-1, 2)
         visibility = np.asarray(visibility, dtype=float).reshape(-1)
@@ -60,6 +72,15 @@ class Maps:
         with self._ctx.storage.session() as s, s.transaction(immediate=True):
             belief, _ = load_map(s, scenario_id)
             sensor = require_spec(s, scenario_id).sensor
+            (lx, ly), (x, y) = belief.extent, positions.T
+            outside = np.flatnonzero((x < 0) | (x > lx) | (y < 0) | (y > ly))
+            if outside.size:
+                i = int(outside[0])
+                raise InputError(
+                    ("body", "observations", i),
+                    f"observation {i} at ({x[i]:g}, {y[i]:g}) lies outside the map [0, {lx:g}] x [0, {ly:g}] m"
+                    f" ({outside.size} outside)",
+                )
             belief.apply_factor(sensor.measurement_factor(positions, visibility, belief.extent, belief.shape))
             return belief, s.put_map(scenario_id, belief.layers, belief.peaks)
 

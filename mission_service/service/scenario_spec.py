@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from mission_service.schemas.common import MIN_CELL_M
 from mission_service.service.errors import InputError
 from protocols.mavlink import Home
 from sim.sensor import Sensor
@@ -48,9 +49,10 @@ class ScenarioSpec:
 
     @classmethod
     def from_stored(cls, spec: dict[str, Any]) -> ScenarioSpec:
-        """Parse a stored document (raises InputError on one that makes no scenario)."""
+        """Parse a stored document (raises InputError on one that makes no scenario, or whose
+        cells are smaller than :data:`~mission_service.schemas.MIN_CELL_M`)."""
         try:
-            return cls(
+            parsed = cls(
                 name=str(spec["name"]),
                 extent=(float(spec["extent"][0]), float(spec["extent"][1])),
                 shape=(int(spec["shape"][0]), int(spec["shape"][1])),
@@ -67,6 +69,10 @@ class ScenarioSpec:
             )
         except ValueError as exc:
             raise InputError(("body",), str(exc)) from None
+        (lx, ly), (ny, nx) = parsed.extent, parsed.shape
+        if not min(lx / nx, ly / ny) >= MIN_CELL_M:
+            raise InputError(("body", "extent"), f"cells of {lx / nx:g} x {ly / ny:g} m are below {MIN_CELL_M:g} m")
+        return parsed
 
     @property
     def n_drones(self) -> int:

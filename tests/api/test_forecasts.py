@@ -62,7 +62,7 @@ def test_bad_forecasts_get_422_naming_the_file_and_keep_the_old_one(api, space, 
     assert api.put(f"/scenarios/{space}/forecast", files={"file": ("f.npz", good)}).status_code == 200
     response = api.put(f"/scenarios/{space}/forecast", files={"file": ("f.npz", _npz(**arrays))})
     assert response.status_code == 422, response.text
-    assert response.json()["detail"][0]["loc"] == ["body", "file"] and fragment in response.text
+    assert response.json()["errors"][0]["loc"] == ["body", "file"] and fragment in response.text
     assert api.get(f"/scenarios/{space}/forecast").json()["times"] == [0.0]
 
 

@@ -78,7 +78,7 @@ def test_bad_npy_uploads_get_422_and_keep_the_map(api, flat, payload, field):
         data = buffer.getvalue()
     response = api.put(f"/scenarios/{flat}/map/file", files={"file": ("v.npy", data)})
     assert response.status_code == 422, response.text
-    assert response.json()["detail"][0]["loc"] == ["body", field]
+    assert response.json()["errors"][0]["loc"] == ["body", field]
     assert api.get(f"/scenarios/{flat}/map").json() == before
 
 

@@ -83,7 +83,7 @@ def test_bad_plans_get_422_naming_the_field_and_queue_nothing(api, scenario, cha
     before = api.get("/plans", params={"limit": 1}).json()["count"]
     response = api.post("/plans", json={"scenario_id": scenario["id"], **change})
     assert response.status_code == 422, response.text
-    assert field in str(response.json()["detail"][0]["loc"])
+    assert field in str(response.json()["errors"][0]["loc"])
     assert api.get("/plans", params={"limit": 1}).json()["count"] == before
 
 

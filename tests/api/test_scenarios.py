@@ -95,7 +95,7 @@ def test_non_finite_numbers_are_refused(api):
 def test_a_seed_that_cannot_fit_its_targets_names_the_side(api):
     response = api.post("/scenarios/generate", json={"seed": 1, "side": 12})
     assert response.status_code == 422
-    assert response.json()["detail"][0]["loc"] == ["body", "side"]
+    assert response.json()["errors"][0]["loc"] == ["body", "side"]
 
 
 def test_unknown_and_malformed_ids(api):

@@ -101,6 +101,8 @@ def test_generated_token_protected_reads_and_body_limit(tmp_path):
             }
             response = api.post("/scenarios", json=big)
             assert response.status_code == 413 and "20000" in response.json()["detail"]
+            assert response.headers["content-type"] == "application/problem+json"
+            assert response.json()["title"] == "Content Too Large"
 
             def chunks():
                 yield b'{"extent": [10, 10], "shape": [40, 40], "starts": [[1, 1]], "background": 0.'

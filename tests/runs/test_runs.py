@@ -137,7 +137,7 @@ def test_a_run_flies_the_loop_and_streams_each_replan(server: Server, api: httpx
     assert observations["malformed"] == observations["duplicates"] == observations["missing"] == 0
     assert observations["measurements"] >= 0.95 * 3 * 40 and observations["applied"] > observations["measurements"]
     assert {t["reason"] for t in run["replan_timings"]} == {"start", "period"}
-    assert [r["id"] for r in api.get("/runs").json()["runs"]].count(run["id"]) == 1
+    assert [r["id"] for r in api.get("/runs").json()["data"]].count(run["id"]) == 1
     assert run["swarm"]["mode"] == "own" and set(run["swarm"]["pids"]) == {"world", "drone/0", "drone/1", "drone/2"}
     assert not any(alive(pid) for pid in run["swarm"]["pids"].values())  # stopped at the end, by pid
     assert api.post(f"/runs/{run['id']}/stop").status_code == 409

@@ -71,7 +71,7 @@ def simulate_forecast(scenario_id: uuid.UUID, body: ForecastSimulate, service: S
     responses={200: PNG_RESPONSE},
     summary="The frame nearest time t (JSON, or PNG when Accept prefers image/png)",
 )
-def read_frame(
+def read_forecast_frame(
     scenario_id: uuid.UUID,
     service: ServiceDep,
     png: PngDep,

@@ -11,7 +11,7 @@ router = APIRouter(tags=["health"])
 
 
 @router.get("/healthz", response_model=Health, summary="Liveness: the process answers")
-async def healthz() -> dict:
+async def read_health() -> dict:
     return {"status": "ok"}
 
 
@@ -21,7 +21,7 @@ async def healthz() -> dict:
     summary="Readiness: storage and every worker process up",
     responses={503: {"model": Readiness, "description": "not ready"}},
 )
-def readyz(service: ServiceDep, response: Response) -> dict:
+def read_readiness(service: ServiceDep, response: Response) -> dict:
     storage, workers, expected = service.ready()
     ready = storage and workers == expected
     if not ready:

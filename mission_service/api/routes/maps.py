@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import io
 import uuid
 from datetime import UTC, datetime
 from typing import Annotated
@@ -19,7 +18,6 @@ from mission_service.schemas import (
     ObservationBatch,
     UncertaintyGrid,
 )
-from mission_service.service import InputError
 from mission_service.service.storage import MapRow
 
 router = APIRouter(prefix="/scenarios/{scenario_id}/map", tags=["maps"], responses=NOT_FOUND)
@@ -55,21 +53,10 @@ def replace_map(scenario_id: uuid.UUID, body: UncertaintyGrid, service: ServiceD
 
 
 @router.put("/file", response_model=MapSummary, summary="Replace V with an uploaded .npy grid (ny, nx)")
-def upload_map(
+def upload_map_file(
     scenario_id: uuid.UUID, file: Annotated[UploadFile, File(description=".npy, (ny, nx) float")], service: ServiceDep
 ) -> dict:
-    try:
-        grid = np.load(io.BytesIO(file.file.read()), allow_pickle=False)
-    except (ValueError, OSError, EOFError) as exc:
-        raise InputError(("body", "file"), f"not a readable .npy array ({exc})") from None
-    if not isinstance(grid, np.ndarray):
-        grid.close()
-        raise InputError(("body", "file"), "an .npz archive, not a single .npy array")
-    if not (np.issubdtype(grid.dtype, np.floating) or np.issubdtype(grid.dtype, np.integer)):
-        raise InputError(("body", "file"), f"the grid must be numeric, got dtype {grid.dtype}")
-    return _summary(
-        str(scenario_id), *service.maps.replace(str(scenario_id), grid.astype(float), field=("body", "file"))
-    )
+    return _summary(str(scenario_id), *service.maps.replace_file(str(scenario_id), file.file.read()))
 
 
 @router.post(

@@ -7,7 +7,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, Body, Path, Response
 
-from mission_service.api.deps import ServiceDep
+from mission_service.api.deps import LimitDep, OffsetDep, ServiceDep
 from mission_service.api.errors import CONFLICT, NOT_FOUND
 from mission_service.schemas import (
     MAX_DRONES,
@@ -37,18 +37,18 @@ def _download(text: str, media_type: str, filename: str) -> Response:
 
 
 @router.get("/missions", response_model=MissionsPublic, summary="Every drone's MAVLink mission items")
-def list_missions(plan_id: uuid.UUID, service: ServiceDep) -> dict:
+def list_missions(plan_id: uuid.UUID, service: ServiceDep, offset: OffsetDep = 0, limit: LimitDep = 100) -> dict:
     missions = service.missions.of_plan(str(plan_id))
     data = [
         {
             "plan_id": plan_id,
             "drone": d,
-            "n_items": len(items),
-            "items": [mission_item_dict(i, it) for i, it in enumerate(items)],
+            "n_items": len(missions[d]),
+            "items": [mission_item_dict(i, it) for i, it in enumerate(missions[d])],
         }
-        for d, items in enumerate(missions)
+        for d in range(len(missions))[offset : offset + limit]
     ]
-    return {"plan_id": plan_id, "data": data, "count": len(data)}
+    return {"plan_id": plan_id, "data": data, "count": len(missions), "offset": offset, "limit": limit}
 
 
 @router.get(

@@ -91,7 +91,7 @@ def list_plans(
     scenario_id: Annotated[uuid.UUID | None, Query(description="only this scenario's")] = None,
 ) -> dict:
     rows, count = service.plans.list(None if scenario_id is None else str(scenario_id), offset, limit)
-    return {"data": [plan_public(p) for p in rows], "count": count}
+    return {"data": [plan_public(p) for p in rows], "count": count, "offset": offset, "limit": limit}
 
 
 @router.get(
@@ -149,6 +149,6 @@ def _stream(service: MissionService, plan_id: str, request: Request) -> AsyncIte
     responses={**EVENTS_RESPONSE, **NOT_FOUND},
     summary="Server-sent events of the plan's progress until it has finished",
 )
-async def plan_events(plan_id: uuid.UUID, service: ServiceDep, request: Request) -> StreamingResponse:
+async def stream_plan_events(plan_id: uuid.UUID, service: ServiceDep, request: Request) -> StreamingResponse:
     await run_in_threadpool(service.plans.get, str(plan_id))
     return sse_response(_stream(service, str(plan_id), request))

@@ -14,6 +14,7 @@ from typing import Annotated
 from fastapi import APIRouter, Depends, Request, Response, status
 from fastapi.responses import StreamingResponse
 
+from mission_service.api.deps import LimitDep, OffsetDep
 from mission_service.api.errors import CONFLICT, NOT_FOUND, UNAVAILABLE, Responses
 from mission_service.api.sse import Event, event_stream, sse_response
 from mission_service.runs.manager import RunManager, lifespan
@@ -96,8 +97,9 @@ async def create_run(body: RunCreate, runs: RunsDep, response: Response) -> dict
 
 
 @router.get("", response_model=RunsPublic, summary="List runs, oldest first")
-async def list_runs(runs: RunsDep) -> dict:
-    return {"runs": await runs.list()}
+async def list_runs(runs: RunsDep, offset: OffsetDep = 0, limit: LimitDep = 100) -> dict:
+    data, count = await runs.list(offset, limit)
+    return {"data": data, "count": count, "offset": offset, "limit": limit}
 
 
 @router.get(
@@ -150,6 +152,6 @@ def _stream(runs: RunManager, run_id: str, request: Request) -> AsyncIterator[st
     responses={**EVENTS_RESPONSE, **NOT_FOUND},
     summary="Server-sent events of a run until it ends",
 )
-async def run_events(run_id: uuid.UUID, runs: RunsDep, request: Request) -> StreamingResponse:
+async def stream_run_events(run_id: uuid.UUID, runs: RunsDep, request: Request) -> StreamingResponse:
     await runs.get(str(run_id))
     return sse_response(_stream(runs, str(run_id), request))

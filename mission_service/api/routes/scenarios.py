@@ -69,7 +69,7 @@ def generate_scenario(body: ScenarioGenerate, service: ServiceDep, response: Res
 @router.get("", response_model=ScenariosPublic, summary="List scenarios, oldest first")
 def list_scenarios(service: ServiceDep, offset: OffsetDep = 0, limit: LimitDep = 100) -> dict:
     rows, count = service.scenarios.list(offset, limit)
-    return {"data": [scenario_public(r) for r in rows], "count": count}
+    return {"data": [scenario_public(r) for r in rows], "count": count, "offset": offset, "limit": limit}
 
 
 @router.get("/{scenario_id}", response_model=ScenarioPublic, responses=NOT_FOUND, summary="Read a scenario")

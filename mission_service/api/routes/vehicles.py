@@ -7,7 +7,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, Path, Response, status
 
-from mission_service.api.deps import ServiceDep
+from mission_service.api.deps import LimitDep, OffsetDep, ServiceDep
 from mission_service.api.errors import CONFLICT, NOT_FOUND
 from mission_service.schemas import VehicleCreate, VehiclePublic, VehiclesPublic
 from mission_service.service import MissionService
@@ -45,9 +45,10 @@ def register_vehicle(body: VehicleCreate, service: ServiceDep, response: Respons
 
 
 @router.get("", response_model=VehiclesPublic, summary="List vehicles with live status")
-def list_vehicles(service: ServiceDep) -> dict:
-    data = [vehicle_public(service, row) for row in service.vehicles.list()]
-    return {"data": data, "count": len(data)}
+def list_vehicles(service: ServiceDep, offset: OffsetDep = 0, limit: LimitDep = 100) -> dict:
+    rows = service.vehicles.list()
+    data = [vehicle_public(service, row) for row in rows[offset : offset + limit]]
+    return {"data": data, "count": len(rows), "offset": offset, "limit": limit}
 
 
 @router.get("/{system_id}", response_model=VehiclePublic, responses=NOT_FOUND, summary="Read a vehicle's live status")

@@ -5,9 +5,11 @@
 const TOKEN_KEY = "mission-service-token";
 
 export class ApiError extends Error {
-  constructor(status, detail) {
+  /** An error answer: its status and its problem details (RFC 9457: title, detail, errors), or null. */
+  constructor(status, detail, problem = null) {
     super(`${status}: ${detail}`);
     this.status = status;
+    this.problem = problem;
   }
 }
 
@@ -37,10 +39,11 @@ function headers(accept, extra = {}) {
   return result;
 }
 
+/** The ApiError of an error answer: the service's are problem details (application/problem+json). */
 async function failure(response) {
-  const body = await response.json().catch(() => null);
-  const detail = typeof body?.detail === "string" ? body.detail : JSON.stringify(body?.detail ?? response.statusText);
-  return new ApiError(response.status, detail);
+  const problem = await response.json().catch(() => null);
+  const detail = typeof problem?.detail === "string" ? problem.detail : (problem?.title ?? response.statusText);
+  return new ApiError(response.status, detail, problem);
 }
 
 async function request(method, path, body) {
@@ -56,6 +59,15 @@ async function request(method, path, body) {
 
 export const get = (path) => request("GET", path);
 export const post = (path, body) => request("POST", path, body);
+
+const PAGE = 1000; // the most items a list answers at once
+
+/** The newest items of a list endpoint (`?offset=&limit=`, answered as data and count), oldest first. */
+export async function newest(path) {
+  const first = await get(`${path}?limit=${PAGE}`);
+  if (first.count <= first.data.length) return first.data;
+  return (await get(`${path}?offset=${first.count - PAGE}&limit=${PAGE}`)).data;
+}
 
 /**
  * Read the server-sent events of `path`, calling `onEvent(name, data)` with each event's

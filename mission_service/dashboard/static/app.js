@@ -1,7 +1,7 @@
 // The dashboard: start and stop runs, follow one live from its event stream, and show its
 // map layers, drones and total uncertainty. Without a run it shows the chosen scenario.
 
-import { ApiError, adoptTokenFromUrl, get, post, readEvents, setToken, token } from "./api.js";
+import { ApiError, adoptTokenFromUrl, get, newest, post, readEvents, setToken, token } from "./api.js";
 import { Chart } from "./chart.js";
 import { formatLatLon, homeOf, localToLatLon } from "./geo.js";
 import { DRONE_COLOURS, MapView } from "./mapview.js";
@@ -220,13 +220,13 @@ function scenarioLabel(s) {
 }
 
 async function refreshLists() {
-  const [scenarios, runs] = await Promise.allSettled([get("/scenarios?limit=1000"), get("/runs")]);
+  const [scenarios, runs] = await Promise.allSettled([newest("/scenarios"), newest("/runs")]);
   if (scenarios.status === "rejected") {
     showStatus(`scenarios: ${explain(scenarios.reason)}`, { error: true });
     return;
   }
-  state.scenarios = new Map(scenarios.value.data.map((s) => [s.id, s]));
-  if (runs.status === "fulfilled") state.runs = runs.value.runs;
+  state.scenarios = new Map(scenarios.value.map((s) => [s.id, s]));
+  if (runs.status === "fulfilled") state.runs = runs.value;
   else showStatus(`runs: ${explain(runs.reason)}`, { error: true });
   const chosen = ui.scenario.value;
   ui.scenario.replaceChildren(...[...state.scenarios.values()].map((s) => optionOf(s.id, scenarioLabel(s))));
