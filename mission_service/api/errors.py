@@ -9,7 +9,6 @@ stays small whatever was sent (a 60 000-character id, a grid of 65 536 bad value
 
 from __future__ import annotations
 
-import logging
 import math
 from collections.abc import Mapping, Sequence
 from http import HTTPStatus
@@ -24,8 +23,6 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from mission_service.schemas import MAX_ECHO_CHARS, MAX_FIELD_ERRORS, PROBLEM_MEDIA_TYPE, Problem
 from mission_service.service import Conflict, InputError, NotFound
 from mission_service.service.workers import JobError
-
-logger = logging.getLogger(__name__)
 
 Responses = dict[int | str, dict[str, Any]]
 """Documented responses of a route, as FastAPI's ``responses=`` takes them."""
@@ -147,8 +144,8 @@ def install(app: FastAPI) -> None:
         return problem(exc.status_code, detail, headers=exc.headers)
 
     @app.exception_handler(Exception)
-    async def server_error(request: Request, exc: Exception) -> ProblemResponse:
-        logger.error("%s %s failed", request.method, request.url.path, exc_info=exc)
+    async def server_error(_: Request, exc: Exception) -> ProblemResponse:
+        """A bug: answered as a problem too; Starlette re-raises ``exc`` after, so the server logs it."""
         return problem(500, "the service failed to answer; its log says why")
 
 

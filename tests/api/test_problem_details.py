@@ -131,3 +131,26 @@ def test_the_schema_documents_every_error_as_a_problem(api):
                         PROBLEM_MEDIA_TYPE: {"schema": {"$ref": "#/components/schemas/Problem"}}
                     }, (method, path, code)
     assert {"400", "401", "404", "409", "413", "422", "503"} <= seen
+
+
+def test_a_bug_is_a_500_problem_that_tells_nothing_inside(tmp_path):
+    """In process, with a route that fails: the answer is a problem, the exception stays in the log."""
+    from fastapi import APIRouter
+    from fastapi.testclient import TestClient
+    from service_helpers import AUTH, TOKEN
+
+    from mission_service.api.main import create_app
+    from mission_service.api.routes import ROUTERS
+    from mission_service.core.config import Settings
+
+    failing = APIRouter()
+
+    @failing.get("/fails")
+    def fails() -> dict:
+        raise RuntimeError("secret internals")
+
+    app = create_app(Settings(data_dir=tmp_path, token=TOKEN, workers=1), routers=(*ROUTERS, failing))
+    with TestClient(app, headers=AUTH, raise_server_exceptions=False) as client:
+        response = client.get("/fails")
+    body = _problem(response, 500)
+    assert body["title"] == "Internal Server Error" and "secret" not in response.text
