@@ -157,12 +157,14 @@ def problem_components() -> dict[str, Any]:
 
 def document_problems(schema: dict[str, Any]) -> dict[str, Any]:
     """Make every 4xx and 5xx response of ``schema`` a Problem in ``application/problem+json``
-    (FastAPI's 422 included), and drop the components nothing refers to any more."""
+    (FastAPI's 422 included), and drop the components nothing refers to any more. A response
+    that documents a body of its own (``/readyz``'s 503, a Readiness) keeps it."""
     content = {PROBLEM_MEDIA_TYPE: {"schema": {"$ref": "#/components/schemas/Problem"}}}
+    fastapi_422 = {"application/json": {"schema": {"$ref": "#/components/schemas/HTTPValidationError"}}}
     for operations in schema.get("paths", {}).values():
         for operation in operations.values():
             for code, response in operation.get("responses", {}).items():
-                if str(code)[0] in "45":
+                if str(code)[0] in "45" and response.get("content", fastapi_422) in (fastapi_422, content):
                     response["content"] = content
                     if str(code) == "422":
                         response["description"] = "the fields at fault, in errors"

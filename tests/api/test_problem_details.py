@@ -121,11 +121,14 @@ def test_the_schema_documents_every_error_as_a_problem(api):
     assert {"type", "title", "status", "detail"} <= set(components["Problem"]["required"])
     assert components["FieldError"]["required"] == ["loc", "msg", "type"]
     assert "HTTPValidationError" not in components and "ErrorPublic" not in components
+    assert schema["paths"]["/readyz"]["get"]["responses"]["503"]["content"] == {
+        "application/json": {"schema": {"$ref": "#/components/schemas/Readiness"}}
+    }  # a probe's answer, not an error's
     seen = set()
     for path, operations in schema["paths"].items():
         for method, operation in operations.items():
             for code, response in operation["responses"].items():
-                if code[0] in "45":
+                if code[0] in "45" and path != "/readyz":
                     seen.add(code)
                     assert response["content"] == {
                         PROBLEM_MEDIA_TYPE: {"schema": {"$ref": "#/components/schemas/Problem"}}
