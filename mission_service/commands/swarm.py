@@ -108,6 +108,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         help="the autopilots require MAVLink 2 signing with the key in FILE (64 hex digits, a secret file)",
     )
     parser.add_argument(
+        "--world-key-file",
+        type=Path,
+        metavar="FILE",
+        help="the world seals its clock and target events with the key in FILE (64 hex digits, a secret file)",
+    )
+    parser.add_argument(
         "--alive-file",
         type=Path,
         metavar="FILE",
@@ -122,6 +128,9 @@ def run(args: argparse.Namespace) -> int:
     key_file = args.mavlink_signing_key_file
     if key_file is not None:
         read_signing_key(key_file)  # a bad file is refused here, not in every drone
+    world_key_file = args.world_key_file
+    if world_key_file is not None:
+        read_signing_key(world_key_file)
     stop = stop_on_signals()
     config = SwarmConfig(
         scenario=args.scenario,
@@ -135,6 +144,7 @@ def run(args: argparse.Namespace) -> int:
         world=args.world,
         zenoh_config=os.fspath(args.zenoh_config) if args.zenoh_config is not None else None,
         mavlink_signing_key_file=os.fspath(key_file) if key_file is not None else None,
+        world_key_file=os.fspath(world_key_file) if world_key_file is not None else None,
     )
     truth = seeded_truth(args.seed, args.drones, moving=args.moving, duration_s=args.duration)
     swarm = Swarm(truth, config)

@@ -2,18 +2,33 @@
 
 :class:`ObservationIngest` subscribes, for one scenario, to every drone's observations and
 telemetry, to the drones' (and the world's) liveliness tokens, to the clock and to the
-target-moved events. Zenoh's callbacks only put the raw sample on a queue (they never
-block); one worker thread decodes and validates each sample, in arrival order:
+target-moved events. Zenoh's callbacks only put the raw sample on a bounded queue (they
+never block): a payload longer than :data:`~protocols.zenoh.messages.MAX_PAYLOAD_BYTES` is
+dropped there (``oversized``), before it is copied, and so is any sample while
+:data:`MAX_QUEUED` wait (``queue_full``). One worker thread decodes (msgpack with length
+limits) and validates each sample, in arrival order; every refusal is counted and dropped:
 
 - a payload that does not decode as the key's message type and version, or whose sender
-  differs from the id in its key, is counted as ``malformed`` and dropped;
+  differs from the id in its key, is ``malformed``;
+- a drone's boot (incarnation) is fixed by its first message, and again by its first
+  message after each re-join (its liveliness token went and came back): a message of a
+  newer boot meanwhile is an ``unexpected_boot``, never a restart by itself; one of an
+  older boot is ``out_of_order``;
 - per sender, boot and key the sequence numbers must grow: a number seen already is a
-  ``duplicate``, one older than the newest that was skipped earlier is ``out_of_order``,
-  a message from an older boot is ``out_of_order`` too; all are counted and dropped. Gaps
-  are counted as ``missing``. So each observation is handed out at most once, and with
-  the publishers' reliable, blocking QoS on one session, exactly once;
+  ``duplicate``, one older than the newest that was skipped earlier is ``out_of_order``.
+  Gaps are counted as ``missing``. A jump further ahead than a sender can have sent
+  since its last admitted message (:data:`SEQ_JUMP_BASE` plus :data:`SEQ_JUMP_RATE_HZ`
+  per wall second) is a ``seq_jump`` and does not move the sequence, so the sender's
+  genuine messages that follow are still taken. So each observation is handed out at
+  most once, and with the publishers' reliable, blocking QoS on one session, exactly once;
+- telemetry, observations and target moves outside the map (``extent``, with
+  :data:`MAP_MARGIN_M`) are ``off_map``;
+- with a ``world_key``, the clock and target events must carry the world's seal
+  (:mod:`protocols.zenoh.integrity`), else they are ``not_from_world``;
 - a drone whose liveliness token goes away (its session closed, its process killed, or
-  silent for the link lease) is marked lost, at once.
+  silent for the link lease) is marked lost, at once; so is one the run gives up on
+  (:meth:`ObservationIngest.mark_lost`: alive but silent), whose messages are then
+  ``from_lost`` until its token goes and comes back.
 
 Validated :class:`~protocols.zenoh.messages.Observation` and
 :class:`~protocols.zenoh.messages.TargetMoved` messages, and :class:`DroneJoined` /
@@ -36,18 +51,21 @@ Example
 
 from __future__ import annotations
 
+import math
 import queue
 import threading
 import time
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, fields, replace
-from typing import TypeGuard
+from typing import Any, TypeGuard
 
 import zenoh
 
 from protocols.zenoh import keys
+from protocols.zenoh.integrity import verify
 from protocols.zenoh.messages import (
+    MAX_PAYLOAD_BYTES,
     Clock,
     Message,
     MessageError,
@@ -62,6 +80,21 @@ __all__ = ["DroneJoined", "DroneLost", "DroneState", "Event", "IngestStats", "Ob
 
 _MAX_REMEMBERED_GAP = 100_000
 _LIVELINESS = "liveliness"
+_MAX_ATTACHMENT = 64
+
+MAX_QUEUED = 20_000
+"""Raw samples that may wait for the worker; more are dropped (liveliness changes have
+:data:`TOKEN_RESERVE` places more)."""
+TOKEN_RESERVE = 1_000
+SEQ_JUMP_BASE = 1_000
+"""Sequence numbers a sender may skip at once, whatever the time since its last message."""
+SEQ_JUMP_RATE_HZ = 200.0
+"""Messages a wall second a sender may send on one key (the drones send 20 observations and
+5 telemetry messages), for the skip allowed after a silence."""
+MAP_MARGIN_M = 5.0
+"""Metres beyond the map's edges a reported position may lie (a drone overshooting an edge)."""
+PROGRESS_M = 0.5
+"""Movement, metres, that counts as progress in :attr:`DroneState.progress_at`."""
 
 
 @dataclass(frozen=True)
@@ -75,11 +108,13 @@ class DroneJoined:
 
 @dataclass(frozen=True)
 class DroneLost:
-    """A drone's liveliness token went away: its process or its link is gone."""
+    """A drone is lost: its liveliness token went away (its process or link is gone), or the
+    run gave up on it (:meth:`ObservationIngest.mark_lost`)."""
 
     drone_id: int
     at: float
     """``time.monotonic()`` when the ingest saw it."""
+    reason: str = "its liveliness token went away"
 
 
 Event = Observation | TargetMoved | DroneJoined | DroneLost
@@ -104,6 +139,20 @@ class IngestStats:
     missing: int = 0
     """Sequence numbers of observations and target events skipped within a sender's boot,
     after the first of its messages seen here (so never what it sent before we subscribed)."""
+    unexpected_boot: int = 0
+    """Messages of a boot the drone did not re-join with."""
+    seq_jumps: int = 0
+    """Messages further ahead in their sequence than their sender can have got."""
+    off_map: int = 0
+    """Positions outside the map."""
+    not_from_world: int = 0
+    """Clock and target events without the world's seal."""
+    from_lost: int = 0
+    """Messages of a drone given up on, before it re-joined."""
+    oversized: int = 0
+    """Payloads above the size limit, dropped in the callback."""
+    queue_full: int = 0
+    """Samples dropped in the callback because the queue was full."""
 
 
 @dataclass(frozen=True)
@@ -119,30 +168,62 @@ class DroneState:
     observations: int = 0
     last_observation: Observation | None = None
     telemetry: Telemetry | None = None
+    lost_reason: str | None = None
+    """Why it is lost, while it is."""
+    telemetry_at: float | None = None
+    """``time.monotonic()`` when its newest admitted telemetry arrived."""
+    observation_at: float | None = None
+    """``time.monotonic()`` when its newest admitted observation arrived."""
+    progress_at: float | None = None
+    """``time.monotonic()`` when its telemetry last showed it :data:`PROGRESS_M` from where it
+    was, or at another mission item."""
+    progress_from: tuple[float, float, float, int] | None = None
+    """(x, y, altitude, mission item) at ``progress_at``."""
 
 
 class _Sequence:
-    """Exactly-once admission of one sender's messages on one key."""
+    """Exactly-once admission of one sender's messages on one key.
 
-    def __init__(self, boot: int, seq: int) -> None:
-        self.boot, self.last = boot, seq
+    ``at``: ``time.monotonic()`` of the first message; a jump ahead is bounded by the time
+    since the last admitted one.
+    """
+
+    def __init__(self, boot: int, seq: int, at: float) -> None:
+        self.boot, self.last, self.at = boot, seq, at
         self.skipped: set[int] = set()
 
-    def admit(self, boot: int, seq: int) -> tuple[str, int]:
-        """("ok" | "duplicate" | "out_of_order", gap); gap counts newly skipped numbers."""
+    def admit(self, boot: int, seq: int, at: float) -> tuple[str, int]:
+        """("ok" | "duplicate" | "out_of_order" | "seq_jump", gap); gap counts newly skipped numbers.
+
+        A newer ``boot`` is taken as a restart: the caller admits one only when the sender
+        re-joined.
+        """
         if boot < self.boot:
             return "out_of_order", 0
         if boot > self.boot:  # the sender restarted
-            self.boot, self.last = boot, seq
+            self.boot, self.last, self.at = boot, seq, at
             self.skipped.clear()
             return "ok", 0
         if seq > self.last:
             gap = seq - self.last - 1
+            if gap > SEQ_JUMP_BASE + SEQ_JUMP_RATE_HZ * max(0.0, at - self.at):
+                return "seq_jump", 0
             if 0 < gap <= _MAX_REMEMBERED_GAP:
                 self.skipped.update(range(self.last + 1, seq))
-            self.last = seq
+            self.last, self.at = seq, at
             return "ok", gap
         return ("out_of_order" if seq in self.skipped else "duplicate"), 0
+
+
+@dataclass
+class _Incarnation:
+    """Which boot of a drone is admitted: ``boot`` (None: the next message's), ``closed``
+    while the run has given up on it."""
+
+    boot: int | None = None
+    floor: int = 0
+    """The newest boot admitted before: an older one never is."""
+    closed: bool = False
 
 
 class ObservationIngest:
@@ -154,20 +235,38 @@ class ObservationIngest:
         client of the router); not closed by :meth:`close` unless made by :meth:`listen`.
     scenario : the scenario name in the keys.
     drone_ids : the drones expected, if known; messages from others are malformed.
+    extent : the map's (Lx, Ly), metres, if known; positions outside are refused.
+    world_key : the run's world key, if known; clock and target events must be sealed with it.
+    max_queued : raw samples that may wait for the worker.
     """
 
-    def __init__(self, session: zenoh.Session, scenario: str, *, drone_ids: Iterable[int] | None = None) -> None:
+    def __init__(
+        self,
+        session: zenoh.Session,
+        scenario: str,
+        *,
+        drone_ids: Iterable[int] | None = None,
+        extent: tuple[float, float] | None = None,
+        world_key: bytes | None = None,
+        max_queued: int = MAX_QUEUED,
+    ) -> None:
         self.scenario = keys.check_scenario(scenario)
         self._session = session
         self._owns_session = False
         self._expected = None if drone_ids is None else frozenset(drone_ids)
+        self._extent = None if extent is None else (float(extent[0]), float(extent[1]))
+        self._world_key = world_key
+        self._max_queued = int(max_queued)
         self._raw: queue.SimpleQueue = queue.SimpleQueue()
+        self._queued = 0
+        self._queue_lock = threading.Lock()
+        self._dropped = {"oversized": 0, "queue_full": 0}
         self._out: deque[Event] = deque()
         self._changed = threading.Condition()
         self._counts = dict.fromkeys((f.name for f in fields(IngestStats)), 0)
         self._drones: dict[int, DroneState] = {}
+        self._incarnations: dict[int, _Incarnation] = {}
         self._sequences: dict[tuple, _Sequence] = {}
-        self._telemetry_seq: dict[int, tuple[int, int]] = {}
         self._clock: tuple[Clock, float] | None = None
         self._world_alive = False
         self._last_error: str | None = None
@@ -176,9 +275,10 @@ class ObservationIngest:
         self._stop = threading.Event()
 
     @classmethod
-    def listen(cls, endpoint: str, scenario: str, *, drone_ids: Iterable[int] | None = None) -> ObservationIngest:
-        """An ingest on its own hub session listening on ``endpoint`` (closed with it)."""
-        ingest = cls(open_hub(endpoint), scenario, drone_ids=drone_ids)
+    def listen(cls, endpoint: str, scenario: str, **options: Any) -> ObservationIngest:
+        """An ingest on its own hub session listening on ``endpoint`` (closed with it);
+        ``options`` as the constructor's."""
+        ingest = cls(open_hub(endpoint), scenario, **options)
         ingest._owns_session = True
         return ingest
 
@@ -190,13 +290,19 @@ class ObservationIngest:
             raise RuntimeError("ingest already started")
         self._worker = threading.Thread(target=self._run, name=f"ingest-{self.scenario}", daemon=True)
         self._worker.start()
-        session, put = self._session, self._raw.put
+        session, enqueue = self._session, self._enqueue
 
         def on_sample(sample: zenoh.Sample) -> None:
-            put((str(sample.key_expr), sample.payload.to_bytes(), time.monotonic()))
+            if len(sample.payload) > MAX_PAYLOAD_BYTES:  # never copied, never queued
+                self._drop("oversized")
+                return
+            attachment = sample.attachment
+            tag = None if attachment is None or len(attachment) > _MAX_ATTACHMENT else attachment.to_bytes()
+            enqueue((str(sample.key_expr), (sample.payload.to_bytes(), tag), time.monotonic()), 0)
 
         def on_token(sample: zenoh.Sample) -> None:
-            put((_LIVELINESS, (str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT), time.monotonic()))
+            item = (str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT)
+            enqueue((_LIVELINESS, item, time.monotonic()), TOKEN_RESERVE)
 
         for channel in keys.DRONE_CHANNELS:
             self._handles.append(
@@ -249,17 +355,20 @@ class ObservationIngest:
     @property
     def backlog(self) -> int:
         """Raw samples received but not processed yet."""
-        return self._raw.qsize()
+        with self._queue_lock:
+            return self._queued
 
     @property
     def stats(self) -> IngestStats:
         """The counters now."""
+        with self._queue_lock:
+            dropped = dict(self._dropped)
         with self._changed:
-            return IngestStats(**self._counts)
+            return IngestStats(**(self._counts | dropped))
 
     @property
     def last_error(self) -> str | None:
-        """Why the last malformed sample was refused."""
+        """Why the last sample was refused."""
         with self._changed:
             return self._last_error
 
@@ -269,14 +378,29 @@ class ObservationIngest:
             return dict(self._drones)
 
     def alive(self) -> set[int]:
-        """Ids of the drones whose liveliness token is present."""
+        """Ids of the drones whose liveliness token is present (and not given up on)."""
         with self._changed:
             return {i for i, d in self._drones.items() if d.alive}
 
     def lost(self) -> set[int]:
-        """Ids of the drones seen once whose liveliness token is gone."""
+        """Ids of the drones seen once whose liveliness token is gone, or that were given up on."""
         with self._changed:
             return {i for i, d in self._drones.items() if not d.alive}
+
+    def mark_lost(self, drone_id: int, reason: str) -> bool:
+        """Give up on a drone that is alive but silent or frozen: it is lost (a
+        :class:`DroneLost` with ``reason`` is queued) and its messages are refused until its
+        liveliness token goes and comes back. False if it was not alive."""
+        with self._changed:
+            drone = self._drones.get(drone_id)
+            if drone is None or not drone.alive:
+                return False
+            now = time.monotonic()
+            self._drones[drone_id] = replace(drone, alive=False, lost_at=now, lost_reason=reason)
+            self._incarnation(drone_id).closed = True
+            self._out.append(DroneLost(drone_id, now, reason))
+            self._changed.notify_all()
+            return True
 
     @property
     def world_alive(self) -> bool:
@@ -309,6 +433,21 @@ class ObservationIngest:
                 self._changed.wait(min(left, 0.1))
             return True
 
+    # -- the callbacks' side ------------------------------------------------------------
+
+    def _drop(self, counter: str) -> None:
+        with self._queue_lock:
+            self._dropped[counter] += 1
+
+    def _enqueue(self, item: tuple, reserve: int) -> None:
+        """Queue ``item`` unless ``max_queued + reserve`` wait already (then count it)."""
+        with self._queue_lock:
+            if self._queued >= self._max_queued + reserve:
+                self._dropped["queue_full"] += 1
+                return
+            self._queued += 1
+        self._raw.put(item)
+
     # -- worker -------------------------------------------------------------------------
 
     def _run(self) -> None:
@@ -317,24 +456,30 @@ class ObservationIngest:
                 key, payload, received = self._raw.get(timeout=0.1)
             except queue.Empty:
                 continue
+            with self._queue_lock:
+                self._queued -= 1
             with self._changed:
                 self._counts["received"] += 1
                 if key == _LIVELINESS:
                     self._on_token(*payload)
                 else:
-                    self._on_sample(key, payload, received)
+                    data, tag = payload
+                    self._on_sample(key, data, tag, received)
                 self._changed.notify_all()
 
     def _count(self, **increments: int) -> None:
         for name, value in increments.items():
             self._counts[name] += value
 
-    def _refuse(self, reason: str) -> None:
+    def _refuse(self, reason: str, counter: str = "malformed") -> None:
         self._last_error = reason
-        self._count(malformed=1)
+        self._count(**{counter: 1})
 
     def _drone(self, drone_id: int) -> DroneState:
         return self._drones.get(drone_id) or DroneState(drone_id, alive=False)
+
+    def _incarnation(self, drone_id: int) -> _Incarnation:
+        return self._incarnations.setdefault(drone_id, _Incarnation())
 
     def _on_token(self, key: str, present: bool) -> None:
         try:
@@ -350,10 +495,16 @@ class ObservationIngest:
         now = time.monotonic()
         drone = self._drone(parsed.ident)
         if present and not drone.alive:
-            self._drones[parsed.ident] = replace(drone, alive=True, joined_at=now, lost_at=None)
+            self._drones[parsed.ident] = replace(drone, alive=True, joined_at=now, lost_at=None, lost_reason=None)
+            incarnation = self._incarnation(parsed.ident)
+            if incarnation.boot is not None:  # a re-join: the next message may bring a new boot
+                incarnation.floor, incarnation.boot = incarnation.boot, None
+            incarnation.closed = False
             self._out.append(DroneJoined(parsed.ident, now))
         elif not present and drone.alive:
-            self._drones[parsed.ident] = replace(drone, alive=False, lost_at=now)
+            self._drones[parsed.ident] = replace(
+                drone, alive=False, lost_at=now, lost_reason="its liveliness token went away"
+            )
             self._out.append(DroneLost(parsed.ident, now))
 
     def _known(self, drone_id: int | None) -> TypeGuard[int]:
@@ -362,7 +513,7 @@ class ObservationIngest:
             return False
         return True
 
-    def _on_sample(self, key: str, payload: bytes, received: float) -> None:
+    def _on_sample(self, key: str, payload: bytes, tag: bytes | None, received: float) -> None:
         try:
             parsed = keys.parse_key(key)
         except ValueError as exc:
@@ -378,6 +529,10 @@ class ObservationIngest:
         if kind is None or parsed.scenario != self.scenario:
             self._refuse(f"unexpected key {key}")
             return
+        world = kind in (Clock, TargetMoved)
+        if world and self._world_key is not None and not verify(self._world_key, key, payload, tag):
+            self._refuse(f"{key}: not sealed by the world", "not_from_world")
+            return
         try:
             message = decode(payload, kind)
         except MessageError as exc:
@@ -388,56 +543,99 @@ class ObservationIngest:
             return
         assert parsed.ident is not None  # parse_key gives every drone and target key its id
         if isinstance(message, Observation):
-            self._on_observation(parsed.ident, message)
+            self._on_observation(parsed.ident, message, received)
         elif isinstance(message, Telemetry):
-            self._on_telemetry(parsed.ident, message)
+            self._on_telemetry(parsed.ident, message, received)
         elif isinstance(message, TargetMoved):
-            self._on_target(parsed.ident, message)
+            self._on_target(parsed.ident, message, received)
 
-    def _admit(self, key: tuple, boot: int, seq: int) -> bool:
+    def _on_map(self, what: str, x: float, y: float) -> bool:
+        if self._extent is None:
+            return True
+        lx, ly = self._extent
+        if -MAP_MARGIN_M <= x <= lx + MAP_MARGIN_M and -MAP_MARGIN_M <= y <= ly + MAP_MARGIN_M:
+            return True
+        self._refuse(f"{what} at ({x:g}, {y:g}) m, outside the {lx:g} x {ly:g} m map", "off_map")
+        return False
+
+    def _admit_boot(self, drone_id: int, boot: int) -> bool:
+        """Whether drone ``drone_id``'s message of ``boot`` is of the incarnation admitted now."""
+        incarnation = self._incarnation(drone_id)
+        if incarnation.closed:
+            self._refuse(f"drone {drone_id} was given up on and has not re-joined", "from_lost")
+            return False
+        if incarnation.boot is None and boot >= incarnation.floor:
+            incarnation.boot = boot
+        if boot == incarnation.boot:
+            return True
+        if incarnation.boot is not None and boot > incarnation.boot:
+            self._refuse(f"drone {drone_id}: boot {boot} without a re-join", "unexpected_boot")
+        else:
+            self._count(out_of_order=1)
+        return False
+
+    def _admit(self, key: tuple, boot: int, seq: int, received: float, *, count_missing: bool = True) -> bool:
         tracker = self._sequences.get(key)
         if tracker is None:
-            self._sequences[key] = _Sequence(boot, seq)
+            self._sequences[key] = _Sequence(boot, seq, received)
             return True
-        verdict, gap = tracker.admit(boot, seq)
+        verdict, gap = tracker.admit(boot, seq, received)
         if verdict == "duplicate":
             self._count(duplicates=1)
         elif verdict == "out_of_order":
             self._count(out_of_order=1)
-        elif gap:
+        elif verdict == "seq_jump":
+            self._refuse(f"{key}: sequence number {seq} jumps from {tracker.last}", "seq_jumps")
+        elif gap and count_missing:
             self._count(missing=gap)
         return verdict == "ok"
 
-    def _on_observation(self, drone_id: int, message: Observation) -> None:
+    def _on_observation(self, drone_id: int, message: Observation, received: float) -> None:
         if message.drone_id != drone_id:
             self._refuse(f"observation from drone {message.drone_id} on drone {drone_id}'s key")
             return
-        if not self._known(drone_id) or not self._admit(("observation", drone_id), message.boot, message.seq):
+        if (
+            not self._known(drone_id)
+            or not self._on_map(f"drone {drone_id}'s observation", message.x_m, message.y_m)
+            or not self._admit_boot(drone_id, message.boot)
+            or not self._admit(("observation", drone_id), message.boot, message.seq, received)
+        ):
             return
         drone = self._drone(drone_id)
-        self._drones[drone_id] = replace(drone, observations=drone.observations + 1, last_observation=message)
+        self._drones[drone_id] = replace(
+            drone, observations=drone.observations + 1, last_observation=message, observation_at=received
+        )
         self._count(applied=1)
         self._out.append(message)
 
-    def _on_telemetry(self, drone_id: int, message: Telemetry) -> None:
+    def _on_telemetry(self, drone_id: int, message: Telemetry, received: float) -> None:
         if message.drone_id != drone_id:
             self._refuse(f"telemetry from drone {message.drone_id} on drone {drone_id}'s key")
             return
-        if not self._known(drone_id):
+        if (
+            not self._known(drone_id)
+            or not self._on_map(f"drone {drone_id}'s telemetry", message.x_m, message.y_m)
+            or not self._admit_boot(drone_id, message.boot)
+            or not self._admit(("telemetry", drone_id), message.boot, message.seq, received, count_missing=False)
+        ):
             return
-        newest = self._telemetry_seq.get(drone_id)
-        if newest is not None and (message.boot, message.seq) <= newest:
-            self._count(out_of_order=1)
-            return
-        self._telemetry_seq[drone_id] = (message.boot, message.seq)
-        self._drones[drone_id] = replace(self._drone(drone_id), telemetry=message)
+        drone = self._drone(drone_id)
+        where = (message.x_m, message.y_m, message.altitude_m, message.mission_item)
+        progress_at, progress_from = drone.progress_at, drone.progress_from
+        if progress_from is None or where[3] != progress_from[3] or _distance(where, progress_from) >= PROGRESS_M:
+            progress_at, progress_from = received, where
+        self._drones[drone_id] = replace(
+            drone, telemetry=message, telemetry_at=received, progress_at=progress_at, progress_from=progress_from
+        )
         self._count(telemetry=1)
 
-    def _on_target(self, target_id: int, message: TargetMoved) -> None:
+    def _on_target(self, target_id: int, message: TargetMoved, received: float) -> None:
         if message.target_id != target_id:
             self._refuse(f"event of target {message.target_id} on target {target_id}'s key")
             return
-        if not self._admit(("target", message.source, target_id), message.boot, message.seq):
+        if not self._on_map(f"target {target_id}", message.x_m, message.y_m):
+            return
+        if not self._admit(("target", message.source, target_id), message.boot, message.seq, received):
             return
         self._count(targets=1)
         self._out.append(message)
@@ -449,3 +647,8 @@ class ObservationIngest:
             return
         self._clock = (message, received)
         self._count(clock=1)
+
+
+def _distance(a: tuple[float, float, float, int], b: tuple[float, float, float, int]) -> float:
+    """Metres between the positions of two (x, y, altitude, item) telemetry points."""
+    return math.dist(a[:3], b[:3])

@@ -25,9 +25,13 @@
 
 Progress is stored (with the map, in one transaction) about every second, so a service
 restart resumes the run: from the last stored step, with the map of that step, the lost
-drones left out, an own swarm relaunched where its drones were. A lost drone whose token
-comes back (its link was cut, or the router restarted) flies in the run again; the run
-fails when no drone is left for :data:`REJOIN_GRACE_S`.
+drones left out, an own swarm relaunched where its drones were. A drone is lost when its
+liveliness token goes, or when it is alive but silent or frozen for the watchdog's bound
+(:mod:`mission_service.runs.watchdog`); the drone's state says why (``lost_reason``). A
+lost drone whose token comes back (its link was cut, the router restarted, the drone
+restarted) flies in the run again; the run fails when no drone is left for
+:data:`REJOIN_GRACE_S`. The run's folder (its swarm's truth and keys) is removed when the
+run ends, and replaced when a restarted service resumes the run.
 """
 
 from __future__ import annotations
@@ -50,12 +54,14 @@ from mission_service.planning.belief import UncertaintyMap
 from mission_service.planning.episode import EpisodeConfig, method_eid
 from mission_service.planning.optimizer import PlannerConfig
 from mission_service.planning.windows import ENSEMBLE_SIZE, FORECAST_WINDOWS
+from mission_service.runs.config import WatchdogSettings
 from mission_service.runs.ingest import DroneJoined, DroneLost, ObservationIngest
 from mission_service.runs.missions import MIN_SPEED_M_S, drone_altitude, timed_mission
 from mission_service.runs.progress import INGEST_COUNTERS, Track
 from mission_service.runs.steps import Step, StepBinner
 from mission_service.runs.store import RunRow, RunStore
-from mission_service.runs.swarm_link import SwarmLink, truth_for
+from mission_service.runs.swarm_link import SwarmLink, run_folder, truth_for
+from mission_service.runs.watchdog import silence
 from mission_service.schemas.runs import TERMINAL, RunCreate
 from mission_service.service import MissionService, NotFound, ScenarioSpec
 from protocols.mavlink import LinkTiming, Vehicle
@@ -104,6 +110,9 @@ class RunLoop:
     mavlink_key_file : the MAVLink 2 signing key file of an external swarm's autopilots
         (:attr:`~mission_service.runs.config.SwarmSettings.mavlink_key_file`); an own swarm
         gets a key of its own.
+    world_key_file : the key an external swarm's world seals its clock and target events
+        with (:attr:`~mission_service.runs.config.SwarmSettings.world_key_file`).
+    watchdog : when an alive drone counts as silent or frozen (default: from the environment).
     """
 
     def __init__(
@@ -117,6 +126,8 @@ class RunLoop:
         on_end: Callable[[], object],
         zenoh_config: Path | None = None,
         mavlink_key_file: Path | None = None,
+        world_key_file: Path | None = None,
+        watchdog: WatchdogSettings | None = None,
     ) -> None:
         self.service = service
         self.store = store
@@ -124,6 +135,8 @@ class RunLoop:
         self.on_end = on_end
         self.zenoh_config = zenoh_config
         self.mavlink_key_file = mavlink_key_file
+        self.world_key_file = world_key_file
+        self.watchdog = watchdog if watchdog is not None else WatchdogSettings()
         self.id = row.id
         self.scenario_id = row.scenario_id
         self.request = RunCreate(**row.request)
@@ -152,7 +165,9 @@ class RunLoop:
         self.targets: dict[str, list[float]] = dict(p["targets"])
         self.latency_s: float | None = p["latency_s"]
         self.timings: list[dict] = list(p["replan_timings"])
-        self.counts_base = dict(p["observations"])
+        self.counts_base = {
+            name: p["observations"].get(name, 0) for name in ("applied", *INGEST_COUNTERS, "measurements", "late")
+        }
         self.measurements = self.counts_base["measurements"]
         self.applied = self.counts_base["applied"]
         self.binner = StepBinner(lag_s=max(1.0, 0.3 * self.request.speedup), first=p["step"] + 1)
@@ -171,6 +186,7 @@ class RunLoop:
         self._ending: str | None = None
         self._fatal: BaseException | None = None
         self._none_since: float | None = None
+        self._flying_since: dict[int, float] = {}
         self.task: asyncio.Task = asyncio.get_running_loop().create_task(self._main(), name=f"run-{self.id}")
 
     # -- public -------------------------------------------------------------------------
@@ -278,6 +294,8 @@ class RunLoop:
             LinkTiming(
                 timeout_s=self.service.settings.mavlink_timeout_s, retries=self.service.settings.mavlink_retries
             ),
+            workdir=run_folder(self.service.settings.data_dir, self.id),
+            extent=(float(self.extent[0]), float(self.extent[1])),
         )
         if r.swarm == "own":
             starts = np.array([t.position for t in self.tracks], dtype=float)
@@ -289,7 +307,13 @@ class RunLoop:
         else:
             assert r.zenoh is not None and r.mavlink_host is not None and r.mavlink_base_port is not None
             await asyncio.to_thread(
-                link.connect, r.zenoh, r.mavlink_host, r.mavlink_base_port, self.zenoh_config, self.mavlink_key_file
+                link.connect,
+                r.zenoh,
+                r.mavlink_host,
+                r.mavlink_base_port,
+                self.zenoh_config,
+                self.mavlink_key_file,
+                self.world_key_file,
             )
         self._swarm_info = {
             "mode": link.mode,
@@ -387,6 +411,7 @@ class RunLoop:
             await asyncio.sleep(TICK_S)
             self._take_events()
             self._refresh()
+            self._watch()
             now = self._now()
             self.sim_time = min(max(now, self.sim_time), float(self.n_steps))
             expecting = [t.id for t in self.tracks if t.state == "flying"]
@@ -447,14 +472,14 @@ class RunLoop:
             elif isinstance(event, DroneLost):
                 track = self._track(event.drone_id)
                 if track.state != "lost":
-                    track.state, track.plan = "lost", None
-                    self.publish("drone_lost", {"id": track.id, "sim_time_s": self._now()})
+                    track.state, track.plan, track.lost_reason = "lost", None, event.reason
+                    self.publish("drone_lost", {"id": track.id, "sim_time_s": self._now(), "reason": event.reason})
                     self._want("drone_lost")
             elif isinstance(event, DroneJoined):
                 track = self._track(event.drone_id)
                 if track.state == "lost" and self.link is not None and self.link.station is not None:
                     self.link.add_vehicle(track.id)
-                    track.state = "starting"  # flying again once its telemetry says so
+                    track.state, track.lost_reason = "starting", None  # flying again once its telemetry says so
                     self.publish("drone_rejoined", {"id": track.id, "sim_time_s": self._now()})
                     self._want("drone_rejoined")
 
@@ -469,9 +494,31 @@ class RunLoop:
             track.position, track.position_t = (tel.x_m, tel.y_m), self._run_time(tel.sim_time_s)
             track.battery_pct, track.airborne = tel.battery_pct, not tel.landed
             if track.airborne:
+                if track.state != "flying":
+                    self._flying_since[track.id] = time.monotonic()
                 track.flown, track.state = True, "flying"
             else:
                 track.state = "landed" if track.flown else "starting"
+
+    def _watch(self) -> None:
+        """Give up on the flying drones that are alive but silent or frozen (:mod:`~mission_service.runs.watchdog`):
+        each is lost with its reason, as a drone whose token went."""
+        ingest = self._ingest()
+        seen = ingest.drones()
+        wall = time.monotonic()
+        bound = self.watchdog.wall_bound_s(self.request.speedup)
+        now = self._now()
+        for track in self.tracks:
+            drone, since = seen.get(track.id), self._flying_since.get(track.id)
+            if track.state != "flying" or drone is None or not drone.alive or since is None:
+                continue
+            ahead, before = track.at(now), track.at(now - bound * self.request.speedup)
+            moved = float(np.hypot(*(ahead - before))) if ahead is not None and before is not None else 0.0
+            reason = silence(
+                drone, now=wall, since=since, bound_s=bound, plan_moved_m=moved, plan_moves_m=self.watchdog.plan_moves_m
+            )
+            if reason is not None and ingest.mark_lost(track.id, reason):
+                log.warning("run %s: drone %d lost: %s", self.id, track.id, reason)
 
     def _apply(self, step: Step) -> None:
         """A closed step: its measurements, then the targets that moved, then the total."""

@@ -12,16 +12,18 @@ from __future__ import annotations
 import asyncio
 import functools
 import secrets
+import shutil
 import uuid
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
 
-from mission_service.runs.config import SwarmSettings, external_addresses
+from mission_service.runs.config import SwarmSettings, WatchdogSettings, external_addresses
 from mission_service.runs.loop import RunLoop
 from mission_service.runs.progress import initial_progress, run_public
 from mission_service.runs.store import UNFINISHED, RunRow, RunStore
+from mission_service.runs.swarm_link import RUN_FILES
 from mission_service.schemas.runs import TERMINAL, RunCreate
 from mission_service.service import (
     Conflict,
@@ -44,10 +46,13 @@ class RunManager:
         self.events = EventHub()
         self.events.bind(loop)
         self.swarm = SwarmSettings()
+        self.watchdog = WatchdogSettings()
         self._loops: dict[str, RunLoop] = {}
 
     async def resume(self) -> None:
-        """Start a loop for every unfinished stored run (after a restart)."""
+        """Start a loop for every unfinished stored run (after a restart), once the run
+        folders a killed service left behind are removed (each loop makes its own anew)."""
+        await asyncio.to_thread(shutil.rmtree, self.service.settings.data_dir / RUN_FILES, True)
         for row in await asyncio.to_thread(self.store.list, UNFINISHED):
             try:
                 spec = await asyncio.to_thread(self.service.scenarios.spec, row.scenario_id)
@@ -70,6 +75,8 @@ class RunManager:
             on_end=functools.partial(self._loops.pop, row.id, None),
             zenoh_config=self.swarm.zenoh_config,
             mavlink_key_file=self.swarm.mavlink_key_file,
+            world_key_file=self.swarm.world_key_file,
+            watchdog=self.watchdog,
         )
 
     # -- the API ------------------------------------------------------------------------

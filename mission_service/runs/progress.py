@@ -14,8 +14,21 @@ from mission_service.planning.belief import uncertainty_reduction_pct
 from mission_service.runs.store import RunRow
 from mission_service.service import ScenarioSpec
 
-INGEST_COUNTERS = ("malformed", "duplicates", "out_of_order", "missing")
-"""What the ingest refused or found missing; ``applied`` counts what the loop took from it."""
+INGEST_COUNTERS = (
+    "malformed",
+    "duplicates",
+    "out_of_order",
+    "missing",
+    "unexpected_boot",
+    "seq_jumps",
+    "off_map",
+    "not_from_world",
+    "from_lost",
+    "oversized",
+    "queue_full",
+)
+"""What the ingest refused or found missing (:class:`~mission_service.runs.ingest.IngestStats`);
+``applied`` counts what the loop took from it."""
 
 
 @dataclass
@@ -30,6 +43,8 @@ class Track:
     airborne: bool = False
     flown: bool = False
     battery_pct: float | None = None
+    lost_reason: str | None = None
+    """Why it is lost, while it is."""
     trail: list[tuple[float, float]] = field(default_factory=list)
     plan: np.ndarray | None = None
     plan_origin: float = 0.0
@@ -55,6 +70,7 @@ class Track:
             "trail": self.trail,
             "plan": [] if self.plan is None else self.plan.tolist(),
             "battery_pct": self.battery_pct,
+            "lost_reason": self.lost_reason,
             "observations": dict(self.observations),
             "position_t": self.position_t,
             "flown": self.flown,
@@ -72,6 +88,7 @@ class Track:
             position_t=data["position_t"],
             flown=data["flown"],
             battery_pct=data["battery_pct"],
+            lost_reason=data.get("lost_reason"),
             trail=[tuple(p) for p in data["trail"]],
             plan=plan,
             plan_origin=data["plan_origin"],
@@ -138,9 +155,10 @@ def run_public(row: RunRow, spec: ScenarioSpec) -> dict:
         "uncertainty_reduction_pct": reduction,
         "drones": [
             {k: d[k] for k in ("id", "system_id", "state", "position", "trail", "plan", "battery_pct", "observations")}
+            | {"lost_reason": d.get("lost_reason")}
             for d in p["drones"]
         ],
-        "observations": p["observations"],
+        "observations": dict.fromkeys(INGEST_COUNTERS, 0) | p["observations"],
         "error": row.error,
         "extent": list(spec.extent),
         "home": {"lat": home.latitude_deg, "lon": home.longitude_deg, "alt": home.altitude_m},

@@ -13,13 +13,20 @@ MAVLink is signed (MAVLink 2 signing): an own swarm gets a key made for the run,
 of the run's folder (mode 0600) that the drones read, and the ground station signs with
 it, so that the autopilots ignore every partner but the run's own; an external swarm is
 signed when a key file is given (the one its ``swarm --mavlink-signing-key-file`` reads).
+Likewise the world seals its clock and target events (:mod:`protocols.zenoh.integrity`)
+with a world key of the run's own (an own swarm's, in the run's folder; an external
+swarm's when a key file is given), and the ingest takes them from it only.
+
+The run's folder (the truth the processes read, the key files) is ``workdir``: it is
+emptied when the link opens (what a service killed in a run left there goes) and removed
+when it closes.
 """
 
 from __future__ import annotations
 
+import os
 import shutil
 import socket
-import tempfile
 import threading
 from dataclasses import replace
 from pathlib import Path
@@ -39,6 +46,13 @@ from sim.truth import Truth
 
 CONNECT_TIMEOUT_MS = 10_000
 """How long connecting to an external swarm's Zenoh endpoint may take."""
+RUN_FILES = "run-files"
+"""The folder of the service's data dir that holds the runs' folders."""
+
+
+def run_folder(data_dir: Path, run_id: str) -> Path:
+    """The folder of run ``run_id``'s files: ``<data_dir>/run-files/<run id>``."""
+    return Path(data_dir) / RUN_FILES / run_id
 
 
 def free_udp_base(count: int, host: str = "127.0.0.1", tries: int = 100) -> int:
@@ -73,9 +87,21 @@ class SwarmLink:
     active : the drones to fly (the others were lost).
     zenoh_scenario : the scenario name in the Zenoh keys.
     timing : the MAVLink mission protocol's timeouts.
+    workdir : the run's folder (an own swarm's truth and key files), made when the swarm is
+        launched (emptied first) and removed by :meth:`close`.
+    extent : the map's (Lx, Ly), metres: positions outside are refused by the ingest.
     """
 
-    def __init__(self, n_drones: int, active: list[int], zenoh_scenario: str, timing: LinkTiming) -> None:
+    def __init__(
+        self,
+        n_drones: int,
+        active: list[int],
+        zenoh_scenario: str,
+        timing: LinkTiming,
+        *,
+        workdir: Path,
+        extent: tuple[float, float] | None = None,
+    ) -> None:
         self.n_drones = n_drones
         self.active = list(active)
         self.zenoh_scenario = zenoh_scenario
@@ -93,7 +119,8 @@ class SwarmLink:
         self._truth: Truth | None = None
         self._config: SwarmConfig | None = None
         self._swarms: list[Swarm] = []
-        self._workdir: Path | None = None
+        self.workdir = Path(workdir)
+        self.extent = extent
         self._lock = threading.Lock()  # a close waits for a launch under way, then undoes it
         self._closed = False
 
@@ -106,13 +133,22 @@ class SwarmLink:
             self._launch(truth, speedup, home, sensor_radius_m)
 
     def _launch(self, truth: Truth, speedup: float, home: Home, sensor_radius_m: float) -> None:
+        shutil.rmtree(self.workdir, ignore_errors=True)
+        self.workdir.mkdir(mode=0o700, parents=True)
+        world_key = new_signing_key()
+        world_key_file = write_signing_key(self.workdir / "world.key", world_key)
         self.endpoint = free_tcp_endpoint()
-        self.ingest = ObservationIngest.listen(self.endpoint, self.zenoh_scenario, drone_ids=range(self.n_drones))
+        self.ingest = ObservationIngest.listen(
+            self.endpoint,
+            self.zenoh_scenario,
+            drone_ids=range(self.n_drones),
+            extent=self.extent,
+            world_key=world_key,
+        )
         self.ingest.start()
         self.mavlink_base_port = free_udp_base(self.n_drones)
-        self._workdir = Path(tempfile.mkdtemp(prefix=f"run-{self.zenoh_scenario}-"))
         self.signing_key = new_signing_key()
-        key_file = write_signing_key(self._workdir / "mavlink.key", self.signing_key)
+        key_file = write_signing_key(self.workdir / "mavlink.key", self.signing_key)
         self._truth = truth
         self._config = SwarmConfig(
             scenario=self.zenoh_scenario,
@@ -125,8 +161,9 @@ class SwarmLink:
             sensor_radius_m=sensor_radius_m,
             start_timeout_s=1.0,
             mavlink_signing_key_file=str(key_file),
+            world_key_file=os.fspath(world_key_file),
         )
-        self._swarms.append(Swarm(truth, self._config, workdir=self._workdir / "drones").start())
+        self._swarms.append(Swarm(truth, self._config, workdir=self.workdir / "drones").start())
         self._open_station()
 
     def start_world(self) -> None:
@@ -136,10 +173,10 @@ class SwarmLink:
             self._start_world()
 
     def _start_world(self) -> None:
-        assert self._truth is not None and self._config is not None and self._workdir is not None
+        assert self._truth is not None and self._config is not None
         config = replace(self._config, drone_ids=(), world=True)
         # its own copy of the truth: rewriting the drones' would pull their memory-mapped smoke away
-        self._swarms.append(Swarm(self._truth, config, workdir=self._workdir / "world").start())
+        self._swarms.append(Swarm(self._truth, config, workdir=self.workdir / "world").start())
 
     def connect(
         self,
@@ -148,12 +185,14 @@ class SwarmLink:
         mavlink_base_port: int,
         zenoh_config: Path | None = None,
         mavlink_key_file: Path | None = None,
+        world_key_file: Path | None = None,
     ) -> None:
         """External swarm: a Zenoh client of ``endpoint`` (starting from ``zenoh_config``) and
-        the autopilots at host:base + i (signed with the key in ``mavlink_key_file``, if given)."""
+        the autopilots at host:base + i (signed with the key in ``mavlink_key_file``, if given;
+        the world's events sealed with the key in ``world_key_file``, if given)."""
         with self._lock:
             self._check_open()
-            self._connect(endpoint, mavlink_host, mavlink_base_port, zenoh_config, mavlink_key_file)
+            self._connect(endpoint, mavlink_host, mavlink_base_port, zenoh_config, mavlink_key_file, world_key_file)
 
     def _connect(
         self,
@@ -162,13 +201,21 @@ class SwarmLink:
         mavlink_base_port: int,
         zenoh_config: Path | None,
         mavlink_key_file: Path | None,
+        world_key_file: Path | None,
     ) -> None:
         self.mode = "external"
         self.signing_key = read_signing_key(mavlink_key_file) if mavlink_key_file is not None else None
+        world_key = read_signing_key(world_key_file) if world_key_file is not None else None
         self.endpoint, self.mavlink_host, self.mavlink_base_port = endpoint, mavlink_host, mavlink_base_port
         base = load_config(zenoh_config) if zenoh_config is not None else None
         self._session = open_client(endpoint, connect_timeout_ms=CONNECT_TIMEOUT_MS, base=base)
-        self.ingest = ObservationIngest(self._session, self.zenoh_scenario, drone_ids=range(self.n_drones))
+        self.ingest = ObservationIngest(
+            self._session,
+            self.zenoh_scenario,
+            drone_ids=range(self.n_drones),
+            extent=self.extent,
+            world_key=world_key,
+        )
         self.ingest.start()
         self._open_station()
 
@@ -229,8 +276,7 @@ class SwarmLink:
             self.ingest.close()
         if self._session is not None and not self._session.is_closed():
             self._session.close()
-        if self._workdir is not None:
-            shutil.rmtree(self._workdir, ignore_errors=True)
+        shutil.rmtree(self.workdir, ignore_errors=True)
 
 
 def truth_for(

@@ -153,6 +153,9 @@ class RunDrone(Model):
     trail: list[XY] = Field(description="where it measured, one point a step")
     plan: list[XY] = Field(description="the path it flies now, one point a second")
     battery_pct: float | None
+    lost_reason: str | None = Field(
+        default=None, description="why it is lost, while it is: its token went, or it went silent or froze"
+    )
     observations: DroneObservations
 
 
@@ -164,6 +167,13 @@ class RunObservations(Model):
     duplicates: int = Field(description="sequence numbers seen already, dropped")
     out_of_order: int = Field(description="older than a newer one of the same sender, dropped")
     missing: int = Field(description="sequence numbers skipped by a sender (lost on the way)")
+    unexpected_boot: int = Field(default=0, description="messages of a boot the drone did not re-join with, dropped")
+    seq_jumps: int = Field(default=0, description="sequence numbers further ahead than the sender can be, dropped")
+    off_map: int = Field(default=0, description="positions outside the map, dropped")
+    not_from_world: int = Field(default=0, description="clock and target events without the world's seal, dropped")
+    from_lost: int = Field(default=0, description="messages of a drone given up on that has not re-joined, dropped")
+    oversized: int = Field(default=0, description="payloads above the size limit, dropped before queueing")
+    queue_full: int = Field(default=0, description="samples dropped because the ingest's queue was full")
     measurements: int = Field(description="per-drone, per-step measurements applied to the map")
     late: int = Field(description="observations of a step already closed, dropped")
 
@@ -251,10 +261,11 @@ class ReplanEvent(Model):
 
 
 class DroneLostEvent(Model):
-    """``event: drone_lost``: its liveliness token went away."""
+    """``event: drone_lost``: its liveliness token went away, or it went silent or froze."""
 
     id: int
     sim_time_s: float
+    reason: str = Field(description="why: its liveliness token went away, or what the watchdog saw")
 
 
 class DroneRejoinedEvent(Model):

@@ -16,7 +16,10 @@ observation is about 60 bytes):
 
 msgpack is compact, schema-free and fast in Python (a C extension); positional arrays
 keep field names off the wire. A change to a type's fields bumps its version; decoders
-refuse versions they do not know (:class:`MessageError`) rather than guess.
+refuse versions they do not know (:class:`MessageError`) rather than guess. A payload
+longer than :data:`MAX_PAYLOAD_BYTES` is refused before it is unpacked, and msgpack unpacks
+with length limits (strings, arrays, no maps, binaries or extensions), so no payload makes
+the decoder allocate more than its own size.
 
 Example
 -------
@@ -36,6 +39,7 @@ from typing import Any, ClassVar, TypeVar
 import msgpack
 
 __all__ = [
+    "MAX_PAYLOAD_BYTES",
     "Clock",
     "Message",
     "MessageError",
@@ -50,6 +54,16 @@ _MAX_ID = 2**31 - 1
 _MAX_U64 = 2**64 - 1
 _MAX_TARGETS = 1024
 _MAX_TEXT = 64
+MAX_PAYLOAD_BYTES = 8192
+"""The longest payload of any message type, bytes (an observation with 1024 target ids
+takes about 5.2 kB; a usual one about 60 bytes)."""
+_UNPACK_LIMITS = {
+    "max_str_len": 4 * _MAX_TEXT,  # bytes of UTF-8
+    "max_bin_len": 0,
+    "max_ext_len": 0,
+    "max_map_len": 0,
+    "max_array_len": _MAX_TARGETS + 16,
+}
 
 
 class MessageError(ValueError):
@@ -240,8 +254,10 @@ def encode(message: Message) -> bytes:
 
 def decode(payload: bytes | bytearray | memoryview, expected: type[M]) -> M:
     """The message of type ``expected`` in ``payload``; :class:`MessageError` if it is not one."""
+    if len(payload) > MAX_PAYLOAD_BYTES:
+        raise MessageError(f"payload of {len(payload)} bytes, more than {MAX_PAYLOAD_BYTES}")
     try:
-        data = msgpack.unpackb(bytes(payload), raw=False, use_list=True, strict_map_key=True)
+        data = msgpack.unpackb(bytes(payload), raw=False, use_list=True, strict_map_key=True, **_UNPACK_LIMITS)
     except Exception as exc:  # msgpack raises several unrelated types on garbage
         raise MessageError(f"not msgpack: {exc}") from None
     if not isinstance(data, list) or len(data) < 2:

@@ -5,6 +5,9 @@ wire is the order of the numbers) and its ``boot`` (the start time in ns, so a r
 sender is told apart from a replay). Observations and target events are reliable with
 congestion control BLOCK: a full queue slows the sender down instead of dropping. Telemetry
 and the clock are state that the next sample supersedes, so they are sent with DROP.
+
+A world given a key seals each of its messages (:mod:`protocols.zenoh.integrity`), so the
+service takes the clock and the target events from it and no one else.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ from typing import TypeVar
 import zenoh
 
 from . import keys
+from .integrity import seal
 from .messages import Clock, Message, Observation, TargetMoved, Telemetry, encode
 
 __all__ = ["DroneLink", "WorldLink", "new_boot"]
@@ -33,8 +37,9 @@ def new_boot() -> int:
 
 
 class _Link:
-    def __init__(self, session: zenoh.Session, boot: int | None) -> None:
+    def __init__(self, session: zenoh.Session, boot: int | None, seal_key: bytes | None = None) -> None:
         self._session = session
+        self._seal_key = seal_key
         self.boot = new_boot() if boot is None else int(boot)
         self._lock = threading.Lock()
         self._seq: dict[str, int] = {}
@@ -55,7 +60,8 @@ class _Link:
             seq = self._seq.get(key, 0)
             message = build(seq)
             payload = encode(message)
-            self._publisher(key, qos).put(payload)
+            attachment = None if self._seal_key is None else seal(self._seal_key, key, payload)
+            self._publisher(key, qos).put(payload, attachment=attachment)
             self._seq[key] = seq + 1
             return message
 
@@ -155,12 +161,21 @@ class DroneLink(_Link):
 
 
 class WorldLink(_Link):
-    """The world on the swarm's Zenoh: the clock, target events and its liveliness token."""
+    """The world on the swarm's Zenoh: the clock, target events and its liveliness token.
+
+    ``world_key``: the run's 32-byte key its messages are sealed with (None: unsealed).
+    """
 
     def __init__(
-        self, session: zenoh.Session, scenario: str, *, source: str = "world", boot: int | None = None
+        self,
+        session: zenoh.Session,
+        scenario: str,
+        *,
+        source: str = "world",
+        boot: int | None = None,
+        world_key: bytes | None = None,
     ) -> None:
-        super().__init__(session, boot)
+        super().__init__(session, boot, world_key)
         self.scenario = keys.check_scenario(scenario)
         self.source = source
         self._clock_key = keys.clock_key(scenario)

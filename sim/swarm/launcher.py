@@ -67,6 +67,8 @@ class SwarmConfig:
     zenoh_config : a Zenoh configuration file the children's sessions start from (credentials).
     mavlink_signing_key_file : a file of the MAVLink 2 signing key (64 hex digits) the
         autopilots require; None: unsigned.
+    world_key_file : a file of the key (64 hex digits) the world seals its clock and target
+        events with (:mod:`protocols.zenoh.integrity`); None: unsealed.
     """
 
     scenario: str
@@ -83,6 +85,7 @@ class SwarmConfig:
     start_timeout_s: float = 30.0
     zenoh_config: str | None = None
     mavlink_signing_key_file: str | None = None
+    world_key_file: str | None = None
 
     def __post_init__(self) -> None:
         check_scenario(self.scenario)
@@ -232,7 +235,8 @@ class Swarm:
             "--start-timeout",
             repr(c.start_timeout_s),
         ]
-        return command + (["--listen"] if c.listen else []) + self._zenoh_config()
+        sealed = ["--world-key-file", c.world_key_file] if c.world_key_file else []
+        return command + (["--listen"] if c.listen else []) + self._zenoh_config() + sealed
 
     def _drone_command(self, drone_id: int) -> list[str]:
         c = self.config

@@ -27,6 +27,7 @@ from collections.abc import Sequence
 import numpy as np
 import zenoh
 
+from protocols.mavlink.signing import read_signing_key
 from protocols.zenoh import keys
 from protocols.zenoh.publishers import WorldLink
 from protocols.zenoh.session import load_config, open_client, open_hub, parse_endpoint
@@ -50,6 +51,8 @@ class WorldClock:
     clock_hz : wall rate of clock messages.
     expected_drones : how many drone tokens to wait for before starting the clock.
     start_timeout_s : wall seconds to wait for them at most.
+    world_key : the run's 32-byte key the world seals its messages with (None: unsealed;
+        see :mod:`protocols.zenoh.integrity`).
     """
 
     def __init__(
@@ -63,6 +66,7 @@ class WorldClock:
         clock_hz: float = 10.0,
         expected_drones: int | None = None,
         start_timeout_s: float = 30.0,
+        world_key: bytes | None = None,
     ) -> None:
         if not speedup > 0:
             raise ValueError(f"speedup must be positive, got {speedup}")
@@ -76,6 +80,7 @@ class WorldClock:
         self._expected = truth.n_drones if expected_drones is None else expected_drones
         self._start_timeout = start_timeout_s
         self._session = session
+        self._world_key = world_key
         self._tokens: queue.SimpleQueue = queue.SimpleQueue()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -95,7 +100,7 @@ class WorldClock:
         self._subscriber = self._session.liveliness().declare_subscriber(
             keys.drone_tokens_selector(self.scenario), on_token, history=True
         )
-        self.link = WorldLink(self._session, self.scenario)
+        self.link = WorldLink(self._session, self.scenario, world_key=self._world_key)
         self._thread = threading.Thread(target=self._run, name="world", daemon=True)
         self._thread.start()
         return self
@@ -166,6 +171,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--listen", action="store_true", help="be the hub: listen on --zenoh as a router")
     parser.add_argument("--speedup", type=float, default=1.0, help="sim seconds per wall second")
     parser.add_argument("--step", type=float, default=1.0, help="sim seconds between target moves")
+    parser.add_argument(
+        "--world-key-file", help="file of 64 hex digits: seal the clock and target events with this key"
+    )
     parser.add_argument("--start-timeout", type=float, default=30.0, help="wall seconds to wait for the drones")
     return parser
 
@@ -176,11 +184,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     stop = stop_on_signals()
     parent = os.getppid()
     truth = Truth.load(args.truth)
+    world_key = read_signing_key(args.world_key_file) if args.world_key_file else None
     base = load_config(args.zenoh_config) if args.zenoh_config else None
     session = open_hub(args.zenoh, base=base) if args.listen else open_client(args.zenoh, base=base)
     try:
         with WorldClock(
-            truth, args.scenario, session, speedup=args.speedup, step_s=args.step, start_timeout_s=args.start_timeout
+            truth,
+            args.scenario,
+            session,
+            speedup=args.speedup,
+            step_s=args.step,
+            start_timeout_s=args.start_timeout,
+            world_key=world_key,
         ):
             wait_while_parent_lives(stop, parent)
     finally:

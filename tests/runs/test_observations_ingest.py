@@ -99,11 +99,12 @@ def test_bad_messages_are_counted_dropped_and_the_ingest_keeps_running(ingest, c
     for seq in (0, 1, 2, 1, 5, 3, 4, 5):  # 1 and 5 twice: duplicates; 3 and 4 late: out of order
         _put(client, key1, encode(_obs(1, seq)))
     _put(client, key1, encode(_obs(1, 9, boot=9)))  # an older boot: stale
-    _put(client, key1, encode(_obs(1, 0, boot=11)))  # the drone restarted
-    admitted = [(10, 0), (10, 1), (10, 2), (10, 5), (11, 0)]
+    _put(client, key1, encode(_obs(1, 0, boot=11)))  # a newer boot without a re-join of its token
+    admitted = [(10, 0), (10, 1), (10, 2), (10, 5)]
     assert ingest.wait(lambda i: i.stats.received == 14, 5.0)
     stats = ingest.stats
     assert (stats.malformed, stats.duplicates, stats.out_of_order, stats.missing) == (4, 2, 3, 2)
+    assert stats.unexpected_boot == 1
     assert ingest.last_error and "drone 1" in ingest.last_error
     assert [(o.boot, o.seq) for o in ingest.drain()] == admitted
     _put(client, key2, encode(_obs(2, 0)))
