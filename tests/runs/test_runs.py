@@ -21,7 +21,7 @@ import pytest
 from service_helpers import Server, alive
 
 from mission_service.runs.ingest import ObservationIngest
-from mission_service.runs.swarm_link import free_udp_base
+from mission_service.runs.swarm_link import free_udp_base, run_folder
 from protocols.mavlink._dialect import mavlink, new_codec
 from protocols.zenoh import keys
 from protocols.zenoh.messages import Observation, encode
@@ -140,6 +140,7 @@ def test_a_run_flies_the_loop_and_streams_each_replan(server: Server, api: httpx
     assert [r["id"] for r in api.get("/runs").json()["runs"]].count(run["id"]) == 1
     assert run["swarm"]["mode"] == "own" and set(run["swarm"]["pids"]) == {"world", "drone/0", "drone/1", "drone/2"}
     assert not any(alive(pid) for pid in run["swarm"]["pids"].values())  # stopped at the end, by pid
+    assert not run_folder(server.data_dir, run["id"]).exists()  # its truth and keys went with it
     assert api.post(f"/runs/{run['id']}/stop").status_code == 409
 
 
