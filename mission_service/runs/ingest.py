@@ -5,8 +5,9 @@ telemetry, to the drones' (and the world's) liveliness tokens, to the clock and 
 target-moved events. Zenoh's callbacks only put the raw sample on a bounded queue (they
 never block): a payload longer than :data:`~protocols.zenoh.messages.MAX_PAYLOAD_BYTES` is
 dropped there (``oversized``), before it is copied, and so is any sample while
-:data:`MAX_QUEUED` wait (``queue_full``). One worker thread decodes (msgpack with length
-limits) and validates each sample, in arrival order; every refusal is counted and dropped:
+:data:`MAX_QUEUED` samples or :data:`MAX_QUEUED_BYTES` wait (``queue_full``). One worker
+thread decodes (msgpack with length limits) and validates each sample, in arrival order;
+every refusal is counted and dropped:
 
 - a payload that does not decode as the key's message type and version, or whose sender
   differs from the id in its key, is ``malformed``;
@@ -29,6 +30,12 @@ limits) and validates each sample, in arrival order; every refusal is counted an
   silent for the link lease) is marked lost, at once; so is one the run gives up on
   (:meth:`ObservationIngest.mark_lost`: alive but silent), whose messages are then
   ``from_lost`` until its token goes and comes back.
+
+What these rules cannot stop, without credentials on the router: a client that speaks
+first for a drone (before it, or right after its re-join) fixes its boot and sequence
+start, and one that sniffs a drone's messages can send its next numbers before it. Against
+those the router's user/password authentication and access control
+(:mod:`protocols.zenoh.access`) keep every session but drone ``i``'s off its keys.
 
 Validated :class:`~protocols.zenoh.messages.Observation` and
 :class:`~protocols.zenoh.messages.TargetMoved` messages, and :class:`DroneJoined` /
@@ -82,10 +89,13 @@ _MAX_REMEMBERED_GAP = 100_000
 _LIVELINESS = "liveliness"
 _MAX_ATTACHMENT = 64
 
-MAX_QUEUED = 20_000
+MAX_QUEUED = 100_000
 """Raw samples that may wait for the worker; more are dropped (liveliness changes have
 :data:`TOKEN_RESERVE` places more)."""
+MAX_QUEUED_BYTES = 32 * 2**20
+"""Bytes of raw samples that may wait (each counted as its payload plus :data:`_ITEM_BYTES`)."""
 TOKEN_RESERVE = 1_000
+_ITEM_BYTES = 256
 SEQ_JUMP_BASE = 1_000
 """Sequence numbers a sender may skip at once, whatever the time since its last message."""
 SEQ_JUMP_RATE_HZ = 200.0
@@ -237,7 +247,8 @@ class ObservationIngest:
     drone_ids : the drones expected, if known; messages from others are malformed.
     extent : the map's (Lx, Ly), metres, if known; positions outside are refused.
     world_key : the run's world key, if known; clock and target events must be sealed with it.
-    max_queued : raw samples that may wait for the worker.
+    max_queued, max_queued_bytes : how many raw samples, and bytes of them, may wait for
+        the worker.
     """
 
     def __init__(
@@ -249,6 +260,7 @@ class ObservationIngest:
         extent: tuple[float, float] | None = None,
         world_key: bytes | None = None,
         max_queued: int = MAX_QUEUED,
+        max_queued_bytes: int = MAX_QUEUED_BYTES,
     ) -> None:
         self.scenario = keys.check_scenario(scenario)
         self._session = session
@@ -257,6 +269,8 @@ class ObservationIngest:
         self._extent = None if extent is None else (float(extent[0]), float(extent[1]))
         self._world_key = world_key
         self._max_queued = int(max_queued)
+        self._max_queued_bytes = int(max_queued_bytes)
+        self._queued_bytes = 0
         self._raw: queue.SimpleQueue = queue.SimpleQueue()
         self._queued = 0
         self._queue_lock = threading.Lock()
@@ -298,11 +312,12 @@ class ObservationIngest:
                 return
             attachment = sample.attachment
             tag = None if attachment is None or len(attachment) > _MAX_ATTACHMENT else attachment.to_bytes()
-            enqueue((str(sample.key_expr), (sample.payload.to_bytes(), tag), time.monotonic()), 0)
+            payload = sample.payload.to_bytes()
+            enqueue((str(sample.key_expr), (payload, tag), time.monotonic()), len(payload) + _ITEM_BYTES, 0)
 
         def on_token(sample: zenoh.Sample) -> None:
             item = (str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT)
-            enqueue((_LIVELINESS, item, time.monotonic()), TOKEN_RESERVE)
+            enqueue((_LIVELINESS, item, time.monotonic()), _ITEM_BYTES, TOKEN_RESERVE)
 
         for channel in keys.DRONE_CHANNELS:
             self._handles.append(
@@ -439,25 +454,29 @@ class ObservationIngest:
         with self._queue_lock:
             self._dropped[counter] += 1
 
-    def _enqueue(self, item: tuple, reserve: int) -> None:
-        """Queue ``item`` unless ``max_queued + reserve`` wait already (then count it)."""
+    def _enqueue(self, item: tuple, size: int, reserve: int) -> None:
+        """Queue ``item`` of ``size`` bytes unless the queue is full, ``reserve`` places (and
+        as many times :data:`_ITEM_BYTES`) beyond the limits; else count it."""
         with self._queue_lock:
-            if self._queued >= self._max_queued + reserve:
+            full_bytes = self._queued_bytes + size > self._max_queued_bytes + reserve * _ITEM_BYTES
+            if self._queued >= self._max_queued + reserve or full_bytes:
                 self._dropped["queue_full"] += 1
                 return
             self._queued += 1
-        self._raw.put(item)
+            self._queued_bytes += size
+        self._raw.put((item, size))
 
     # -- worker -------------------------------------------------------------------------
 
     def _run(self) -> None:
         while not self._stop.is_set():
             try:
-                key, payload, received = self._raw.get(timeout=0.1)
+                (key, payload, received), size = self._raw.get(timeout=0.1)
             except queue.Empty:
                 continue
             with self._queue_lock:
                 self._queued -= 1
+                self._queued_bytes -= size
             with self._changed:
                 self._counts["received"] += 1
                 if key == _LIVELINESS:

@@ -169,10 +169,13 @@ def test_the_clock_and_target_events_are_taken_from_the_world_only(ingest, sessi
     )
     time.sleep(0.3)
     world = WorldLink(genuine, SCENARIO, world_key=WORLD_KEY)
-    world.publish_clock(10.0, 10.0)
+    deadline = time.monotonic() + 5.0
+    while not sealed:  # the clock goes out "latest wins": tick until the attacker has one
+        assert time.monotonic() < deadline, "the attacker sniffed no sealed clock"
+        world.publish_clock(10.0, 10.0)
+        time.sleep(0.05)
     real_move = world.publish_target_moved(0, 10.0, 40.0, 40.0)
-    assert ingest.wait(lambda i: i.stats.clock == 1 and i.stats.targets == 1, 5.0)
-    assert sealed, "the attacker sniffed a sealed clock"
+    assert ingest.wait(lambda i: i.stats.clock >= 1 and i.stats.targets == 1, 5.0)
     clock_key, payload, tag = sealed[0]
     target_key = keys.target_key(SCENARIO, 0)
     ended = encode(Clock("world", world.boot, 10_000, 400.0, 10.0))  # "the run is over"
@@ -184,9 +187,9 @@ def test_the_clock_and_target_events_are_taken_from_the_world_only(ingest, sessi
     _put(attacker, target_key, payload, tag)  # a sealed clock copied onto a target's key
     _put(attacker, clock_key, payload, tag)  # replayed where it belongs: an old sequence number
     world.publish_clock(11.0, 10.0)
-    assert ingest.wait(lambda i: i.stats.clock == 2 and i.stats.not_from_world + i.stats.out_of_order == 6, 5.0)
+    ok = ingest.wait(lambda i: i.clock.sim_time_s == 11.0 and i.stats.not_from_world + i.stats.out_of_order == 6, 5.0)
     stats = ingest.stats
-    assert (stats.not_from_world, stats.out_of_order, stats.targets) == (5, 1, 1)
+    assert ok and (stats.not_from_world, stats.out_of_order, stats.targets) == (5, 1, 1), stats
     assert ingest.clock is not None and ingest.clock.sim_time_s == 11.0
     assert [e for e in ingest.drain() if isinstance(e, TargetMoved)] == [real_move]
     sniffer.undeclare()
