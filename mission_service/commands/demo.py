@@ -99,7 +99,7 @@ def _follow(client: Client, run_id: str, scenario_id: str, t_final: float) -> li
             elif name == "replan":
                 bar.write(f"re-plan at {data['sim_time_s']:.0f} s ({data['reason']}): {len(data['plans'])} drones")
             elif name == "drone_lost":
-                bar.write(f"drone {data['id']} lost at {data['sim_time_s']:.0f} s")
+                bar.write(f"drone {data['id']} lost at {data['sim_time_s']:.0f} s: {data.get('reason', 'gone')}")
             elif name in ("finished", "failed", "stopped"):
                 bar.update(t_final - bar.n if name == "finished" else 0)
                 break
