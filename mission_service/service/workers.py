@@ -31,6 +31,9 @@ from threadpoolctl import threadpool_limits
 
 log = logging.getLogger(__name__)
 
+EXIT_WAIT_S = 5.0
+"""How long a worker whose pipe closed may take to exit before it is killed."""
+
 Report = Callable[[dict], None]
 Task = Callable[[Any, Report], Any]
 
@@ -216,6 +219,22 @@ class WorkerPool:
             self._fail(w.job, JobError(reason))
         self._workers[index] = self._spawn()
 
+    def _died(self, index: int) -> None:
+        """Worker ``index``'s pipe closed or its process ended: fail its job with its exit code, replace it.
+
+        A process's end of the pipe closes as it exits, before its exit status can be read,
+        so it is waited for first (and killed, if it lives on without its pipe).
+        """
+        w = self._workers[index]
+        w.process.join(timeout=EXIT_WAIT_S)
+        code = w.process.exitcode
+        self._replace(
+            index,
+            f"the worker process died (exit code {code})"
+            if code is not None
+            else "the worker's pipe closed while its process lived on",
+        )
+
     def _apply_cancellations(self) -> None:
         with self._lock:
             cancel, self._cancel = self._cancel, set()
@@ -251,7 +270,7 @@ class WorkerPool:
         try:
             kind, job_id, data = w.conn.recv()
         except (EOFError, OSError):
-            self._replace(index, f"the worker process died (exit code {w.process.exitcode})")
+            self._died(index)
             return
         if kind == "ready":
             w.ready = True
@@ -297,4 +316,4 @@ class WorkerPool:
                             if self._workers[i] is not w:
                                 break
                         if self._workers[i] is w:
-                            self._replace(i, f"the worker process died (exit code {w.process.exitcode})")
+                            self._died(i)
