@@ -111,7 +111,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         "--world-key-file",
         type=Path,
         metavar="FILE",
-        help="the world seals its clock and target events with the key in FILE (64 hex digits, a secret file)",
+        help="the world seals its clock and target events with the key in FILE (64 hex digits, a secret file), "
+        "the drones take only those",
     )
     parser.add_argument(
         "--alive-file",

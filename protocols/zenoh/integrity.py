@@ -3,8 +3,8 @@
 Zenoh gives a subscriber no sender identity it can trust: a sample's ``source_info`` is
 whatever the publisher wrote there (and empty by default), and a liveliness token names a
 key, not a session. So the world of a run signs what only it may say (the clock, the
-target-moved events) with a key of the run's own, shared with the service and no one else
-(not the drones): the tag is HMAC-SHA256 over the key expression and the payload,
+target-moved events) with a key of the run's own, shared with those that read them (the
+service, and the run's drones) and no one else: the tag is HMAC-SHA256 over the key expression and the payload,
 truncated to :data:`TAG_BYTES`, sent as the sample's attachment. A message copied onto
 another key fails the check; one replayed on its own key is refused by its sequence
 number (:mod:`mission_service.runs.ingest`).

@@ -9,7 +9,9 @@ true smoke frame at the footprint centre, the targets in the footprint) and publ
 :class:`~protocols.zenoh.messages.Observation`. Telemetry goes out a few times a wall
 second, from the ground too. Sim time is the world's clock (``wildfire/<scenario>/clock``)
 extrapolated at its speedup (never below 0 nor backwards), and target positions follow the
-world's target-moved events.
+world's target-moved events; given the run's world key, only those the world sealed
+(:mod:`protocols.zenoh.integrity`): a forged clock would otherwise push the drone's time
+ahead for good.
 
 Run one as a process (the swarm launcher does)::
 
@@ -34,6 +36,7 @@ import zenoh
 from protocols.mavlink import Home
 from protocols.mavlink.signing import read_signing_key
 from protocols.zenoh import keys
+from protocols.zenoh.integrity import TAG_BYTES, verify
 from protocols.zenoh.messages import Clock, MessageError, TargetMoved, decode
 from protocols.zenoh.publishers import DroneLink
 from protocols.zenoh.session import load_config, open_client, parse_endpoint
@@ -126,6 +129,8 @@ class SimulatedDrone:
     acceptance_radius_m : the autopilot's default waypoint acceptance radius (NAV_ACC_RAD),
         small enough for the swarm's low take-offs (PX4 refuses one below it + 1 m).
     signing_key : 32-byte MAVLink 2 signing key the autopilot requires, or None.
+    world_key : the run's 32-byte world key: clock and target events without its seal are
+        ignored (None: all are taken).
     telemetry_hz : wall rate of telemetry.
     tick_hz : the autopilot's kinematic tick (one observation a tick when airborne).
     """
@@ -145,6 +150,7 @@ class SimulatedDrone:
         min_altitude_m: float = 1.0,
         acceptance_radius_m: float = ACCEPTANCE_RADIUS_M,
         signing_key: bytes | None = None,
+        world_key: bytes | None = None,
         telemetry_hz: float = 5.0,
         tick_hz: float = 20.0,
     ) -> None:
@@ -155,6 +161,9 @@ class SimulatedDrone:
         self.sensor = TruthSensor(truth.smoke, sensor, truth.targets)
         self.min_altitude_m = min_altitude_m
         self._session = session
+        self._world_key = world_key
+        self.refused = 0
+        """Clock and target events ignored for want of the world's seal."""
         self._telemetry_period = 1.0 / telemetry_hz
         self._positions: queue.SimpleQueue = queue.SimpleQueue()
         self._inbox: queue.SimpleQueue = queue.SimpleQueue()
@@ -182,7 +191,9 @@ class SimulatedDrone:
         put = self._inbox.put
 
         def on_sample(sample: zenoh.Sample) -> None:
-            put((str(sample.key_expr), sample.payload.to_bytes(), time.monotonic()))
+            attachment = sample.attachment
+            tag = None if attachment is None or len(attachment) > TAG_BYTES else attachment.to_bytes()
+            put((str(sample.key_expr), sample.payload.to_bytes(), tag, time.monotonic()))
 
         self._subscribers = [
             self._session.declare_subscriber(keys.clock_key(self.scenario), on_sample),
@@ -222,9 +233,12 @@ class SimulatedDrone:
     def _read_inbox(self) -> None:
         while True:
             try:
-                key, payload, received = self._inbox.get_nowait()
+                key, payload, tag, received = self._inbox.get_nowait()
             except queue.Empty:
                 return
+            if self._world_key is not None and not verify(self._world_key, key, payload, tag):
+                self.refused += 1
+                continue
             try:
                 if key == keys.clock_key(self.scenario):
                     clock = decode(payload, Clock)
@@ -290,6 +304,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--mavlink-signing-key-file", help="file of 64 hex digits: require MAVLink 2 signing with this key"
     )
+    parser.add_argument(
+        "--world-key-file", help="file of 64 hex digits: take the clock and target events sealed with this key only"
+    )
     parser.add_argument("--home", type=parse_home, default=Home(0.0, 0.0, 0.0), help="LAT,LON,ALT")
     parser.add_argument("--speedup", type=float, default=1.0, help="sim seconds per wall second")
     parser.add_argument("--sensor-radius", type=float, default=Sensor().radius, help="footprint radius, m")
@@ -305,6 +322,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parent = os.getppid()
     truth = Truth.load(args.truth)
     key = read_signing_key(args.mavlink_signing_key_file) if args.mavlink_signing_key_file else None
+    world_key = read_signing_key(args.world_key_file) if args.world_key_file else None
     session = open_client(args.zenoh, base=load_config(args.zenoh_config) if args.zenoh_config else None)
     try:
         drone = SimulatedDrone(
@@ -319,6 +337,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             sensor=Sensor(radius=args.sensor_radius),
             min_altitude_m=args.min_altitude,
             signing_key=key,
+            world_key=world_key,
         )
         with drone:
             wait_while_parent_lives(stop, parent)

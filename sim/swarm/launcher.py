@@ -68,7 +68,8 @@ class SwarmConfig:
     mavlink_signing_key_file : a file of the MAVLink 2 signing key (64 hex digits) the
         autopilots require; None: unsigned.
     world_key_file : a file of the key (64 hex digits) the world seals its clock and target
-        events with (:mod:`protocols.zenoh.integrity`); None: unsealed.
+        events with (:mod:`protocols.zenoh.integrity`), and the drones take them with only;
+        None: unsealed.
     """
 
     scenario: str
@@ -267,6 +268,7 @@ class Swarm:
             repr(c.min_altitude_m),
             *self._zenoh_config(),
             *(["--mavlink-signing-key-file", c.mavlink_signing_key_file] if c.mavlink_signing_key_file else []),
+            *(["--world-key-file", c.world_key_file] if c.world_key_file else []),
         ]
 
     def _zenoh_config(self) -> list[str]:

@@ -353,7 +353,7 @@ class _Events:
 
 def test_a_runs_observation_stream_cannot_be_taken_over(server: Server) -> None:
     """The issue's attacks on a running run of the service's own swarm, from a client with no
-    credentials on the run's endpoint: none is applied, and the genuine drones fly on."""
+    credentials on the run's endpoint: none is applied, and the genuine drones fly and measure on."""
     with server.client() as api:
         team = _scenario(api, seed=6, n_drones=3, name="taken-over")
         run_id = api.post(
@@ -409,6 +409,8 @@ def test_a_runs_observation_stream_cannot_be_taken_over(server: Server) -> None:
             x, y = after["drones"][i]["position"]
             assert 0 <= x <= 100 and 0 <= y <= 100
         assert after["drones"][1]["observations"]["boot"] == before["drones"][1]["observations"]["boot"]
+        # the drones too ignored the forged clock: their readings still land in the steps they were taken in
+        assert after["observations"]["measurements"] >= before["observations"]["measurements"] + 3 * 3
         stopped = api.post(f"/runs/{run_id}/stop").json()
     assert stopped["state"] == "stopped"
     assert not folder.exists()  # the run's folder went with the run
