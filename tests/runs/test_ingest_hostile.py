@@ -392,7 +392,7 @@ def test_a_runs_observation_stream_cannot_be_taken_over(server: Server) -> None:
             _put(attacker, keys.clock_key(key), encode(Clock("world", clock.boot, clock.seq + 50, 400.0, 10.0)))
             move = TargetMoved("world", clock.boot, 0, clock.sim_time_s, 0, 1.0, 1.0)
             _put(attacker, keys.target_key(key, 0), encode(move))
-            after = _wait_run(api, run_id, lambda r: r["sim_time_s"] > before["sim_time_s"] + 5)
+            after = _wait_run(api, run_id, lambda r: r["sim_time_s"] > before["sim_time_s"] + 10)
         finally:
             attacker.close()
         counts = after["observations"]
@@ -410,7 +410,7 @@ def test_a_runs_observation_stream_cannot_be_taken_over(server: Server) -> None:
             assert 0 <= x <= 100 and 0 <= y <= 100
         assert after["drones"][1]["observations"]["boot"] == before["drones"][1]["observations"]["boot"]
         # the drones too ignored the forged clock: their readings still land in the steps they were taken in
-        assert after["observations"]["measurements"] >= before["observations"]["measurements"] + 3 * 3
+        assert after["observations"]["measurements"] >= before["observations"]["measurements"] + 3 * 6
         stopped = api.post(f"/runs/{run_id}/stop").json()
     assert stopped["state"] == "stopped"
     assert not folder.exists()  # the run's folder went with the run
