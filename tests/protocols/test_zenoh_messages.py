@@ -8,7 +8,9 @@ import msgpack
 import numpy as np
 import pytest
 
+from protocols.zenoh.integrity import TAG_BYTES, seal, verify
 from protocols.zenoh.messages import (
+    MAX_PAYLOAD_BYTES,
     Clock,
     MessageError,
     Observation,
@@ -133,3 +135,34 @@ def test_sender_and_position() -> None:
     assert OBS.sender == 3
     assert SAMPLES[2].sender == "world"
     assert SAMPLES[3].position == (55.0, 44.0)
+
+
+@pytest.mark.parametrize(
+    "payload",
+    [
+        msgpack.packb([1, 1, 0, 7, 0, 1.0, 1.0, 1.0, 30.0, 0.5, 1.0, list(range(1100))]),  # more ids than allowed
+        msgpack.packb([3, 1, "w" * 300, 1, 0, 1.0, 1.0]),  # a 300-byte string
+        b"\xdd\xff\xff\xff\xff",  # an array header claiming 2**32 - 1 items
+        b"\xdb\xff\xff\xff\xff",  # a string header claiming 4 GiB
+        msgpack.packb([1, 1, {"a": 1}]),  # a map
+        msgpack.packb([1, 1, b"\x00" * 10]),  # binary
+        b"\x91" * 5000,  # 5000 nested arrays
+        bytes(MAX_PAYLOAD_BYTES + 1),  # too long to unpack at all
+    ],
+    ids=["array", "string", "array-header", "string-header", "map", "bin", "nesting", "size"],
+)
+def test_payloads_are_unpacked_with_length_limits(payload: bytes) -> None:
+    with pytest.raises(MessageError):
+        decode(payload, Observation)
+
+
+def test_the_world_seal_binds_key_and_payload() -> None:
+    key = bytes(range(32))
+    tag = seal(key, "wildfire/s1/clock", b"payload")
+    assert len(tag) == TAG_BYTES and verify(key, "wildfire/s1/clock", b"payload", tag)
+    assert not verify(key, "wildfire/s1/clock", b"payload!", tag)
+    assert not verify(key, "wildfire/s1/target/0", b"payload", tag)
+    assert not verify(bytes(32), "wildfire/s1/clock", b"payload", tag)
+    assert not verify(key, "wildfire/s1/clock", b"payload", None)
+    with pytest.raises(ValueError, match="32 bytes"):
+        seal(b"short", "wildfire/s1/clock", b"payload")
