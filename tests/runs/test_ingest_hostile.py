@@ -262,6 +262,29 @@ def test_a_drone_given_up_on_stays_lost_until_its_token_goes_and_comes_back(inge
     assert ingest.drones()[0].lost_reason is None
 
 
+def test_a_drone_reporting_the_same_place_while_its_plan_moves_is_seen_frozen(ingest, sessions) -> None:
+    drone = DroneLink(sessions(), SCENARIO, 0)
+    state = {"battery_pct": 80.0, "armed": True, "landed": False, "mode": "mission"}
+    drone.publish_telemetry(1.0, 10.0, 10.0, 30.0, mission_item=1, **state)
+    assert ingest.wait(lambda i: i.stats.telemetry == 1, 5.0)
+    first = ingest.drones()[0]
+    for k in range(5):  # telemetry and readings go on, from the same place at the same item
+        time.sleep(0.05)
+        _observe(drone, k)
+        drone.publish_telemetry(2.0 + k, 10.2, 10.1, 30.0, mission_item=1, **state)
+    assert ingest.wait(lambda i: i.stats.telemetry == 6 and i.stats.applied == 5, 5.0)
+    stuck = ingest.drones()[0]
+    assert stuck.progress_at == first.progress_at and stuck.telemetry_at > first.telemetry_at
+    now, bound = stuck.telemetry_at, (stuck.telemetry_at - first.progress_at) / 2  # it talks, but stays
+    assert silence(stuck, now=now, since=0.0, bound_s=bound, plan_moved_m=20.0, plan_moves_m=5.0).startswith(
+        "frozen: no progress for "
+    )
+    drone.publish_telemetry(8.0, 10.0, 10.0, 30.0, mission_item=2, **state)  # at the next item: progress
+    assert ingest.wait(lambda i: i.stats.telemetry == 7, 5.0)
+    moved = ingest.drones()[0]
+    assert moved.progress_at == moved.telemetry_at > stuck.progress_at
+
+
 def _telemetry(*, landed: bool = False, altitude: float = 30.0) -> Telemetry:
     return Telemetry(0, 1, 0, 1.0, 10.0, 10.0, altitude, 90.0, True, landed, "mission", 1)
 
