@@ -67,6 +67,8 @@ class Settings(BaseSettings):
     max_upload_cells : largest grid or forecast upload, in cells (frames x ny x nx).
     mavlink_timeout_s, mavlink_retries : MAVLink mission-protocol timeout per step and retries.
     upload_timeout_s : longest a plan upload to the vehicles may take, seconds.
+    rejoin_grace_s : how long a run with every drone lost waits for one to come back (a Zenoh
+        router's restart) before it fails, wall seconds; a run never finishes without a drone.
     sse_max_s : longest an event stream stays open, seconds.
     log_level : uvicorn's log level.
     """
@@ -89,6 +91,7 @@ class Settings(BaseSettings):
     mavlink_timeout_s: float = Field(default=1.5, gt=0, le=60)
     mavlink_retries: int = Field(default=5, ge=0, le=20)
     upload_timeout_s: float = Field(default=60.0, gt=0, le=3600)
+    rejoin_grace_s: float = Field(default=30.0, gt=0, le=3600)
     sse_max_s: float = Field(default=900.0, gt=0)
     log_level: Literal["critical", "error", "warning", "info", "debug"] = "info"
 

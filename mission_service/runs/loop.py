@@ -26,8 +26,12 @@
 Progress is stored (with the map, in one transaction) about every second, so a service
 restart resumes the run: from the last stored step, with the map of that step, the lost
 drones left out, an own swarm relaunched where its drones were. A lost drone whose token
-comes back (its link was cut, or the router restarted) flies in the run again; the run
-fails when no drone is left for :data:`REJOIN_GRACE_S`.
+comes back (its link was cut, or the router restarted) flies in the run again. A run with
+no drone left waits the service's ``rejoin_grace_s`` (wall seconds,
+:attr:`~mission_service.core.config.Settings.rejoin_grace_s`) for one to come back and fails
+after that. It never finishes without a drone: reaching ``t_final_s`` while every drone is
+lost, it waits for a re-join within the same grace (then finishes) or fails, so that a run
+whose drones all vanished (its Zenoh link gone for good) is not reported as a finished search.
 """
 
 from __future__ import annotations
@@ -78,8 +82,6 @@ FORECAST_FRAME_S = 5.0
 """Frame spacing of a forecast the run simulates for a scenario that has none."""
 LATENCY_MARGIN = 1.25
 """Re-plans start the plan this many expected latencies ahead (plus a step)."""
-REJOIN_GRACE_S = 30.0
-"""Wall seconds a run without a drone waits for one to come back (a router's restart) before failing."""
 URGENT = ("drone_lost", "drone_rejoined")
 """Re-plan reasons that outrank a periodic re-plan."""
 
@@ -128,7 +130,8 @@ class RunLoop:
         self.scenario_id = row.scenario_id
         self.request = RunCreate(**row.request)
         self.spec = spec
-        self.state = row.state
+        # a resumed run is starting again until its plans are back on board (then running)
+        self.state = "starting" if row.state == "running" else row.state
         self.error = row.error
         self.created_at = row.created_at
         self.updated_at = row.updated_at
@@ -317,9 +320,37 @@ class RunLoop:
 
     async def _start_flight(self) -> None:
         """Plan, take off (a take-off and a loiter where each drone stands), then, all at their
-        altitude, upload the plans: run time ``base`` is when they start flying them."""
+        altitude, upload the plans: run time ``base`` is when they start flying them.
+
+        A drone lost meanwhile (its token gone: killed, cut off, the router restarting) is left
+        out and left to the events (lost, then back in the run if it re-joins). When every drone
+        was lost before its plan was on board, the start waits for one to come back (the
+        service's ``rejoin_grace_s``) and is made again with the drones then alive."""
+        while not await self._try_start():
+            grace = self.service.settings.rejoin_grace_s
+            log.warning("run %s: every drone was lost while the run started; waiting %g s for one", self.id, grace)
+            if not await asyncio.to_thread(self._ingest().wait, self._any_alive(set(self._active())), grace):
+                raise RunError(
+                    f"every drone of the run was lost while it started, and none came back within {grace:g} s"
+                )
+
+    @staticmethod
+    def _any_alive(team: set[int]) -> Callable[[ObservationIngest], bool]:
+        """An ingest predicate: a drone of ``team`` has its token up."""
+        return lambda ingest: bool(team & ingest.alive())
+
+    async def _try_start(self) -> bool:
+        """One start of the drones alive now (see :meth:`_start_flight`); whether one got its plan."""
         began = time.perf_counter()
-        active = self._active()
+        ingest = self._ingest()
+
+        def alive(ids: list[int]) -> list[int]:
+            up = ingest.alive()
+            return [i for i in ids if i in up]
+
+        active = alive(self._active())
+        if not active:
+            return False
         starts = np.array([self._track(i).position for i in active], dtype=float)
         trajectories = await self._plan(starts, self.base, active)
         planned = time.perf_counter()
@@ -329,23 +360,28 @@ class RunLoop:
             for i in active
         }
         self._raise_failures(
-            await self._each(lambda v: v.upload_mission(staging[v.system_id - 1]), timeout_s=60.0),
+            await self._each(lambda v: v.upload_mission(staging[v.system_id - 1]), timeout_s=60.0, only=alive(active)),
             "uploading the take-off",
         )
-        ingest = self._ingest()
-        if self.link is not None and self.link.mode == "own":
+        if self.link is not None and self.link.mode == "own" and "world" not in self.link.pids:
             await asyncio.to_thread(self.link.start_world)
             if not await asyncio.to_thread(ingest.wait, lambda i: i.clock is not None, UP_TIMEOUT_S):
                 raise RunError("the world's clock did not start")
-        self._raise_failures(await self._each(lambda v: v.arm(), timeout_s=30.0), "arming")
-        self._raise_failures(await self._each(lambda v: v.start_mission(), timeout_s=30.0), "taking off")
+        self._raise_failures(await self._each(lambda v: v.arm(), timeout_s=30.0, only=alive(active)), "arming")
+        self._raise_failures(
+            await self._each(lambda v: v.start_mission(), timeout_s=30.0, only=alive(active)), "taking off"
+        )
 
         def climbed(vehicle: Vehicle) -> bool:
             altitude = drone_altitude(vehicle.system_id - 1) - 0.1
             return vehicle.position is not None and vehicle.position.relative_altitude_m >= altitude
 
         self._raise_failures(
-            await self._each(lambda v: v.wait_until(climbed, UP_TIMEOUT_S, "its altitude"), timeout_s=UP_TIMEOUT_S + 5),
+            await self._each(
+                lambda v: v.wait_until(climbed, UP_TIMEOUT_S, "its altitude"),
+                timeout_s=UP_TIMEOUT_S + 5,
+                only=alive(active),
+            ),
             "climbing",
         )
         missions = {i: timed_mission(trajectories[rows[i]], self.home, altitude_m=drone_altitude(i)) for i in active}
@@ -358,7 +394,9 @@ class RunLoop:
             started[vehicle.system_id - 1] = now
 
         uploading = time.perf_counter()
-        self._raise_failures(await self._each(upload, timeout_s=60.0), "uploading the plan")
+        self._raise_failures(await self._each(upload, timeout_s=60.0, only=alive(active)), "uploading the plan")
+        if not started:  # every drone was lost on the way: no plan is on board, no run time 0
+            return False
         self.t0 = float(np.mean(list(started.values())))
         self._swarm_info["pids"] = self.link.pids if self.link is not None else {}
         self.state = "running"
@@ -367,11 +405,12 @@ class RunLoop:
         self._adopt(
             "start",
             self.base,
-            {i: trajectories[rows[i]] for i in active},
+            {i: trajectories[rows[i]] for i in started},
             plan_s=planned - began,
             upload_s=time.perf_counter() - uploading,
         )
         await self._save()
+        return True
 
     @staticmethod
     def _raise_failures(results: dict[int, str | None], what: str) -> None:
@@ -383,6 +422,7 @@ class RunLoop:
 
     async def _fly(self) -> None:
         last_progress = last_save = time.monotonic()
+        ended = False  # the last step is applied: the run finishes once a drone is in it
         while True:
             await asyncio.sleep(TICK_S)
             self._take_events()
@@ -390,14 +430,17 @@ class RunLoop:
             now = self._now()
             self.sim_time = min(max(now, self.sim_time), float(self.n_steps))
             expecting = [t.id for t in self.tracks if t.state == "flying"]
-            while (step := self.binner.close_next(now, expecting)) is not None:
+            while not ended and (step := self.binner.close_next(now, expecting)) is not None:
                 self._apply(step)
                 if step.index >= self.n_steps:
-                    self.sim_time = float(self.n_steps)
-                    return
-                if step.index % self.t_update == 0:
+                    self.sim_time, ended = float(self.n_steps), True
+                elif step.index % self.t_update == 0:
                     self._want("period")
-            if self._pending is not None and self._replanning is None:
+            if ended and self._active():
+                return
+            if ended:
+                self._pending = None  # nothing left to plan; only a re-join (or the grace) ends it
+            elif self._pending is not None and self._replanning is None:
                 reason, self._pending = self._pending, None
                 self._replanning = asyncio.get_running_loop().create_task(self._replan(reason))
                 self._replanning.add_done_callback(self._replanned)
@@ -429,8 +472,8 @@ class RunLoop:
             self._none_since = None
         elif self._none_since is None:
             self._none_since = time.monotonic()
-        elif time.monotonic() - self._none_since > REJOIN_GRACE_S:
-            raise RunError("every drone of the run was lost")
+        elif time.monotonic() - self._none_since > (grace := self.service.settings.rejoin_grace_s):
+            raise RunError(f"every drone of the run was lost, and none came back within {grace:g} s")
         if self.link is not None and "world" in self.link.exited():
             raise RunError(f"the swarm's world process exited (status {self.link.exited()['world']})")
 
@@ -447,12 +490,14 @@ class RunLoop:
             elif isinstance(event, DroneLost):
                 track = self._track(event.drone_id)
                 if track.state != "lost":
+                    log.warning("run %s: drone %d lost (its Zenoh liveliness token went)", self.id, track.id)
                     track.state, track.plan = "lost", None
                     self.publish("drone_lost", {"id": track.id, "sim_time_s": self._now()})
                     self._want("drone_lost")
             elif isinstance(event, DroneJoined):
                 track = self._track(event.drone_id)
                 if track.state == "lost" and self.link is not None and self.link.station is not None:
+                    log.warning("run %s: drone %d back (its Zenoh liveliness token came back)", self.id, track.id)
                     self.link.add_vehicle(track.id)
                     track.state = "starting"  # flying again once its telemetry says so
                     self.publish("drone_rejoined", {"id": track.id, "sim_time_s": self._now()})

@@ -19,6 +19,16 @@ def test_settings_read_the_prefixed_environment(monkeypatch, tmp_path):
     assert settings.database_path == tmp_path / "mission.sqlite3"
 
 
+def test_the_rejoin_grace_is_read_and_bounded(monkeypatch):
+    assert Settings().rejoin_grace_s == 30.0
+    monkeypatch.setenv("MISSION_SERVICE_REJOIN_GRACE_S", "12.5")
+    assert Settings().rejoin_grace_s == 12.5
+    for bad in ("0", "-1", "3601"):
+        monkeypatch.setenv("MISSION_SERVICE_REJOIN_GRACE_S", bad)
+        with pytest.raises(ValidationError, match="rejoin_grace_s"):
+            Settings()
+
+
 @pytest.mark.parametrize(
     "token", ["changeme", "CHANGEME", "changethis", "secret", "aaaaaaaaaaaaaaaaaaaa", "short-token"]
 )

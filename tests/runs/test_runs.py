@@ -32,8 +32,10 @@ TERMINAL = ("finished", "failed", "stopped")
 
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
-    """A service of this module's own (runs hold their scenarios); conftest's ``api`` uses it."""
-    srv = Server(tmp_path_factory.mktemp("runs")).start()
+    """A service of this module's own (runs hold their scenarios); conftest's ``api`` uses it.
+
+    A run with every drone lost waits 5 s wall for one to come back (30 s by default)."""
+    srv = Server(tmp_path_factory.mktemp("runs"), env={"MISSION_SERVICE_REJOIN_GRACE_S": "5"}).start()
     yield srv
     srv.stop()
 
@@ -168,6 +170,27 @@ def test_a_killed_drone_is_lost_within_3_s_and_the_rest_replan_at_once(server: S
     assert events.items[-1][1:] == ("stopped", {"state": "stopped", "error": None})
     assert not any(alive(p) for p in stopped.json()["swarm"]["pids"].values())
     assert api.get(f"/runs/{run_id}").json()["state"] == "stopped"
+
+
+def test_a_run_whose_every_drone_is_lost_at_its_end_fails_instead_of_finishing(
+    server: Server, api: httpx.Client
+) -> None:
+    """The one drone killed 3 s (wall) before t_final: the run reaches t_final with no drone,
+    waits the grace (5 s) for one to come back, and fails saying so."""
+    team = scenario(api, seed=7, name="all-lost")
+    run_id = api.post(
+        "/runs", json={"scenario_id": team["id"], "drones": 1, "t_final_s": 60, "t_update_s": 30, "speedup": 10}
+    ).json()["id"]
+    events = Events(server, run_id)
+    run = wait_run(api, run_id, lambda r: r["state"] == "running" and r["sim_time_s"] > 30)
+    os.kill(run["swarm"]["pids"]["drone/0"], signal.SIGKILL)
+    wait_run(api, run_id, lambda r: r["drones"][0]["state"] == "lost", timeout_s=3.0)
+    events.join(60)
+    run = api.get(f"/runs/{run_id}").json()
+    assert (run["state"], run["sim_time_s"]) == ("failed", 60.0)
+    assert run["error"] == "every drone of the run was lost, and none came back within 5 s"
+    assert events.items[-1][1:] == ("failed", {"state": "failed", "error": run["error"]})
+    assert not any(alive(pid) for pid in run["swarm"]["pids"].values())
 
 
 def test_a_runs_autopilots_ignore_partners_without_its_signing_key(server: Server, api: httpx.Client) -> None:

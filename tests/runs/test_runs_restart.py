@@ -35,11 +35,12 @@ def test_a_killed_service_resumes_its_run(tmp_path: Path) -> None:
         srv.start()
         with srv.client() as api:
             resumed = api.get(f"/runs/{run_id}").json()
-            assert resumed["state"] == "running" and 25 <= resumed["sim_time_s"] < 70
+            # starting again until its plans are back on board
+            assert resumed["state"] in ("starting", "running") and 25 <= resumed["sim_time_s"] < 70
             step = resumed["total_uncertainty"][-1]
             assert step[0] >= 25 and step[1] == stored_map  # the stored map is the stored step's
             deadline = time.monotonic() + 90
-            while (run := api.get(f"/runs/{run_id}").json())["state"] == "running":
+            while (run := api.get(f"/runs/{run_id}").json())["state"] in ("starting", "running"):
                 assert time.monotonic() < deadline
                 time.sleep(0.2)
     finally:
