@@ -237,9 +237,9 @@ class SimulatedDrone:
                 log.warning("drone %d: dropped %s: %s", self.drone_id, key, exc)
 
     def _run(self) -> None:
-        assert self.link is not None
         next_telemetry = 0.0
         last_t = 0.0
+        failing = False
         while not self._stop.is_set():
             try:
                 stamp, x, y, alt = self._positions.get(timeout=0.1)
@@ -250,23 +250,39 @@ class SimulatedDrone:
             if t is None:
                 continue
             t = last_t = max(t, last_t)  # clock jitter never runs a drone's time backwards
-            if alt >= self.min_altitude_m:
-                m, seen = self.sensor.read(t, x, y)
-                self.link.publish_observation(t, x, y, alt, m, self.sensor.sensor.radius, seen)
-            if stamp >= next_telemetry:
-                ap = self.autopilot
-                self.link.publish_telemetry(
-                    t,
-                    x,
-                    y,
-                    alt,
-                    battery_pct=ap.battery_pct,
-                    armed=ap.armed,
-                    landed=ap.landed,
-                    mode=ap.mode.value,
-                    mission_item=max(ap.current_item, 0),
-                )
-                next_telemetry = stamp + self._telemetry_period
+            telemetry = stamp >= next_telemetry
+            try:
+                self._publish(t, x, y, alt, telemetry=telemetry)
+            except zenoh.ZError as exc:  # the session reconnects by itself: sense on, say it once
+                if not failing:
+                    log.warning("drone %d: publishing failed, going on: %s", self.drone_id, exc)
+                failing = True
+            else:
+                if failing:
+                    log.warning("drone %d: publishing again", self.drone_id)
+                failing = False
+                if telemetry:
+                    next_telemetry = stamp + self._telemetry_period
+
+    def _publish(self, t: float, x: float, y: float, alt: float, *, telemetry: bool) -> None:
+        """Send the observation at sim time ``t`` (when airborne) and, if ``telemetry``, the state."""
+        assert self.link is not None
+        if alt >= self.min_altitude_m:
+            m, seen = self.sensor.read(t, x, y)
+            self.link.publish_observation(t, x, y, alt, m, self.sensor.sensor.radius, seen)
+        if telemetry:
+            ap = self.autopilot
+            self.link.publish_telemetry(
+                t,
+                x,
+                y,
+                alt,
+                battery_pct=ap.battery_pct,
+                armed=ap.armed,
+                landed=ap.landed,
+                mode=ap.mode.value,
+                mission_item=max(ap.current_item, 0),
+            )
 
 
 def parse_home(text: str) -> Home:
