@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import json
 import queue
+import signal
+import subprocess
+import sys
 import threading
 import time
 from collections.abc import Iterator
@@ -161,3 +164,55 @@ def test_a_client_started_before_the_hub_waits_for_it(sessions) -> None:
 def test_a_client_with_a_timeout_fails_without_a_hub() -> None:
     with pytest.raises(zenoh.ZError):
         open_client(free_tcp_endpoint(), connect_timeout_ms=300)
+
+
+def _router(endpoint: str) -> subprocess.Popen:
+    """``mission-service zenoh-router`` on ``endpoint`` (loopback, open), once it listens."""
+    process = subprocess.Popen(
+        [sys.executable, "-m", "mission_service.cli", "zenoh-router", "--listen", endpoint],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    line = process.stdout.readline() if process.stdout is not None else ""
+    assert "listening on " + endpoint in line, line
+    return process
+
+
+def _stop(process: subprocess.Popen) -> None:
+    process.send_signal(signal.SIGTERM)
+    assert process.wait(timeout=10) == 0
+
+
+def test_a_drones_token_and_observations_come_back_after_the_router_restarts(sessions) -> None:
+    """The router's process ended (SIGTERM, as ``docker restart`` does) and started again on the
+    same port: the clients reconnect by themselves, the drone's token is reported gone then back
+    to a subscriber that never re-declared anything, and its publisher reaches it again."""
+    endpoint = free_tcp_endpoint()
+    router = _router(endpoint)
+    try:
+        service, drone_session = open_client(endpoint), open_client(endpoint)
+        sessions.extend([service, drone_session])
+        tokens: queue.SimpleQueue = queue.SimpleQueue()
+        liveliness = service.liveliness().declare_subscriber(
+            keys.drone_tokens_selector("s"), lambda s: tokens.put((str(s.key_expr), s.kind)), history=True
+        )
+        observations = _collect(service, keys.observation_key("s", 1))
+        link = DroneLink(drone_session, "s", 1)
+        assert tokens.get(timeout=5.0) == (keys.drone_token("s", 1), zenoh.SampleKind.PUT)
+
+        _stop(router)
+        assert tokens.get(timeout=5.0) == (keys.drone_token("s", 1), zenoh.SampleKind.DELETE)
+        router = _router(endpoint)
+        assert tokens.get(timeout=15.0) == (keys.drone_token("s", 1), zenoh.SampleKind.PUT)
+        deadline = time.monotonic() + 10.0  # the publisher learns of the subscriber again
+        while observations.empty():
+            assert time.monotonic() < deadline, "no observation reached the service after the restart"
+            link.publish_observation(1.0, 2.0, 3.0, 10.0, 0.5, 1.0)
+            time.sleep(0.1)
+        key, payload = observations.get()
+        assert key == keys.observation_key("s", 1) and decode(payload, Observation).drone_id == 1
+        assert service.info.routers_zid() and drone_session.info.routers_zid()
+        link.close()
+        liveliness.undeclare()
+    finally:
+        _stop(router)
