@@ -44,11 +44,12 @@ def test_a_killed_service_resumes_its_run(tmp_path: Path) -> None:
             resumed = api.get(f"/runs/{run_id}").json()
             assert sorted(p.name for p in (tmp_path / RUN_FILES).iterdir()) == [run_id]  # the rest swept
             assert (folder / "world.key").read_text() != old_key  # the resumed run's own, anew
-            assert resumed["state"] == "running" and 25 <= resumed["sim_time_s"] < 70
+            # starting again until its plans are back on board
+            assert resumed["state"] in ("starting", "running") and 25 <= resumed["sim_time_s"] < 70
             step = resumed["total_uncertainty"][-1]
             assert step[0] >= 25 and step[1] == stored_map  # the stored map is the stored step's
             deadline = time.monotonic() + 90
-            while (run := api.get(f"/runs/{run_id}").json())["state"] == "running":
+            while (run := api.get(f"/runs/{run_id}").json())["state"] in ("starting", "running"):
                 assert time.monotonic() < deadline
                 time.sleep(0.2)
     finally:
