@@ -7,8 +7,10 @@
 # Only the service's HTTPS port is published, on the host's 127.0.0.1. The service listens
 # on the network over TLS with its token; Zenoh's router takes only the identities in its
 # user:password dictionary and lets drone i publish only under wildfire/<scenario>/drone/i
-# (protocols/zenoh/access.py); the secrets are files compose mounts under /run/secrets,
-# never part of an image. Variables (or an .env file beside this one):
+# (protocols/zenoh/access.py); the autopilots take only MAVLink signed with the stack's key,
+# and the service takes the clock and target events only sealed with the world's key; the
+# secrets are files compose mounts under /run/secrets, never part of an image. Variables (or
+# an .env file beside this one):
 #
 #   SECRETS_DIR        folder of docker/secrets.sh (../build/secrets)
 #   SERVICE_PORT       the HTTPS API and dashboard at https://127.0.0.1:SERVICE_PORT (8443)
@@ -45,7 +47,9 @@ x-swarm: &swarm
                "--scenario", "${SWARM_SCENARIO:-default}", "--zenoh", "tcp/zenoh:7447",
                "--zenoh-config", "/run/secrets/zenoh.json5", "--speedup", "${SWARM_SPEEDUP:-10}",
                "--duration", "${SWARM_DURATION:-300}", "--alive-file", "/tmp/alive",
-               "--mavlink-host", "0.0.0.0", "--mavlink-base-port", "14540"]
+               "--mavlink-host", "0.0.0.0", "--mavlink-base-port", "14540",
+               "--mavlink-signing-key-file", "/run/secrets/mavlink_key",
+               "--world-key-file", "/run/secrets/world_key"]
   healthcheck:
     test: ["CMD", "python3", "-c",
            "import os, sys, time; sys.exit(time.time() - os.path.getmtime('/tmp/alive') > 5)"]
@@ -80,12 +84,16 @@ services:
       MISSION_SERVICE_SWARM_MAVLINK_HOST: "drone{id}"
       MISSION_SERVICE_SWARM_MAVLINK_BASE_PORT: "14540"
       MISSION_SERVICE_SWARM_SCENARIO: ${SWARM_SCENARIO:-default}
+      MISSION_SERVICE_SWARM_MAVLINK_KEY_FILE: /run/secrets/mavlink_key
+      MISSION_SERVICE_SWARM_WORLD_KEY_FILE: /run/secrets/world_key
     secrets:
       - api_token
       - tls_cert.pem
       - tls_key.pem
       - ca.pem
       - {source: zenoh_service, target: zenoh.json5}
+      - mavlink_key
+      - world_key
     ports: ["127.0.0.1:${SERVICE_PORT:-8443}:8443"]
     volumes: ["mission-data:/data"]
     healthcheck:
@@ -102,27 +110,27 @@ services:
     <<: *swarm
     restart: on-failure
     command: ["--ids", ""]
-    secrets: [{source: zenoh_world, target: zenoh.json5}]
+    secrets: [{source: zenoh_world, target: zenoh.json5}, mavlink_key, world_key]
   drone0:
     <<: *swarm
     command: ["--ids", "0", "--no-world"]
-    secrets: [{source: zenoh_drone_0, target: zenoh.json5}]
+    secrets: [{source: zenoh_drone_0, target: zenoh.json5}, mavlink_key, world_key]
   drone1:
     <<: *swarm
     command: ["--ids", "1", "--no-world"]
-    secrets: [{source: zenoh_drone_1, target: zenoh.json5}]
+    secrets: [{source: zenoh_drone_1, target: zenoh.json5}, mavlink_key, world_key]
   drone2:
     <<: *swarm
     command: ["--ids", "2", "--no-world"]
-    secrets: [{source: zenoh_drone_2, target: zenoh.json5}]
+    secrets: [{source: zenoh_drone_2, target: zenoh.json5}, mavlink_key, world_key]
   drone3:
     <<: *swarm
     command: ["--ids", "3", "--no-world"]
-    secrets: [{source: zenoh_drone_3, target: zenoh.json5}]
+    secrets: [{source: zenoh_drone_3, target: zenoh.json5}, mavlink_key, world_key]
   drone4:
     <<: *swarm
     command: ["--ids", "4", "--no-world"]
-    secrets: [{source: zenoh_drone_4, target: zenoh.json5}]
+    secrets: [{source: zenoh_drone_4, target: zenoh.json5}, mavlink_key, world_key]
 
 networks:
   swarm: {}
@@ -132,6 +140,8 @@ volumes:
 
 secrets:
   api_token: {file: "${SECRETS_DIR:-../build/secrets}/api_token"}
+  mavlink_key: {file: "${SECRETS_DIR:-../build/secrets}/mavlink_key"}
+  world_key: {file: "${SECRETS_DIR:-../build/secrets}/world_key"}
   ca.pem: {file: "${SECRETS_DIR:-../build/secrets}/ca.pem"}
   tls_cert.pem: {file: "${SECRETS_DIR:-../build/secrets}/tls_cert.pem"}
   tls_key.pem: {file: "${SECRETS_DIR:-../build/secrets}/tls_key.pem"}

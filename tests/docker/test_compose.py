@@ -83,6 +83,8 @@ def test_services_run_real_subcommands_as_separate_hosts(env: dict[str, str]) ->
         assert swarm.command == "swarm" and swarm.zenoh == wanted.zenoh == "tcp/zenoh:7447" and not swarm.listen
         assert swarm.scenario == scenario and swarm.seed == int(env.get("SWARM_SEED", 0)) and swarm.drones == 5
         assert swarm.mavlink_base_port == wanted.mavlink_base_port and swarm.zenoh_config.parent == Path("/run/secrets")
+        assert swarm.mavlink_signing_key_file == wanted.mavlink_key_file == Path("/run/secrets/mavlink_key")
+        assert swarm.world_key_file == wanted.world_key_file == Path("/run/secrets/world_key")
     assert parsed["world"].world and parsed["world"].ids == ()
     assert [(parsed[d].ids, parsed[d].world) for d in drones] == [((i,), False) for i in range(5)]
     assert services["service"]["volumes"] == ["mission-data:/data"] and "mission-data" in compose["volumes"]

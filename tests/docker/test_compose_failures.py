@@ -196,3 +196,5 @@ def test_the_run_lives_through_a_killed_drone_a_cut_link_and_restarts(stack: tup
     print(json.dumps(figures))
     assert final["state"] == "finished", final["error"]
     assert [d["state"] for d in final["drones"]][4] == "lost"
+    # the world's clock and target events came sealed with the stack's key, and nothing forged them
+    assert final["observations"]["not_from_world"] == 0 and final["observations"]["applied"] > 0
