@@ -13,6 +13,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import httpx
@@ -47,6 +48,51 @@ def alive(pid: int) -> bool:
     except (OSError, IndexError):
         return False
     return state not in ("Z", "X")
+
+
+@contextlib.contextmanager
+def external_swarm(endpoint: str, base: int, scenario: str, *options: str) -> Iterator[dict]:
+    """``mission-service swarm --listen`` of 2 drones (seed 5, speedup 10, 120 sim s) on
+    ``endpoint`` with autopilots from UDP ``base``, under the Zenoh key ``scenario``, plus
+    ``options``: its JSON line. Stopped by SIGTERM, then each of its processes killed by id."""
+    process = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "mission_service.cli",
+            "swarm",
+            "--drones",
+            "2",
+            *options,
+            "--seed",
+            "5",
+            "--scenario",
+            scenario,
+            "--zenoh",
+            endpoint,
+            "--listen",
+            "--mavlink-base-port",
+            str(base),
+            "--speedup",
+            "10",
+            "--duration",
+            "120",
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    assert process.stdout is not None
+    info = json.loads(process.stdout.readline())
+    try:
+        yield info
+    finally:
+        process.send_signal(signal.SIGTERM)
+        try:
+            process.wait(15)
+        finally:
+            for pid in [process.pid, info["world_pid"], *(d["pid"] for d in info["drones"])]:
+                if alive(pid):
+                    os.kill(pid, signal.SIGKILL)
 
 
 class Server:

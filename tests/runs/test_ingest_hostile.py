@@ -11,10 +11,6 @@ stops while its Zenoh session lives on.
 from __future__ import annotations
 
 import json
-import os
-import signal
-import subprocess
-import sys
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -23,7 +19,7 @@ import httpx
 import msgpack
 import pytest
 import zenoh
-from service_helpers import Server, alive
+from service_helpers import Server, external_swarm
 
 from mission_service.runs.ingest import DroneJoined, DroneLost, DroneState, ObservationIngest
 from mission_service.runs.swarm_link import free_udp_base, run_folder
@@ -443,74 +439,40 @@ def test_a_drone_alive_but_silent_is_lost_with_its_reason_and_the_team_replans(s
     """An external swarm whose drone 1's autopilot stops while its process and Zenoh session
     live on (its token stays): the run marks it lost, says why, and re-plans for drone 0."""
     endpoint, base = free_tcp_endpoint(), free_udp_base(2)
-    process = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "mission_service.cli",
-            "swarm",
-            "--drones",
-            "2",
-            "--ids",
-            "0",
-            "--seed",
-            "5",
-            "--scenario",
-            "frozen",
-            "--zenoh",
-            endpoint,
-            "--listen",
-            "--mavlink-base-port",
-            str(base),
-            "--speedup",
-            "10",
-            "--duration",
-            "120",
-        ],
-        stdout=subprocess.PIPE,
-        text=True,
-    )
-    info = json.loads(process.stdout.readline())
-    session = open_client(endpoint)
-    truth = seeded_truth(5, 2, duration_s=120)
-    drone = SimulatedDrone(truth, 1, "frozen", session, mavlink_port=base + 1, home=DEFAULT_HOME, speedup=10)
-    drone.start()
-    try:
-        with server.client() as api, ObservationIngest(session, "frozen") as witness:
-            team = _scenario(api, seed=5, n_drones=2, name="frozen")
-            body = {
-                "scenario_id": team["id"],
-                "t_final_s": 300,
-                "t_update_s": 100,
-                "swarm": "external",
-                "zenoh": endpoint,
-                "mavlink_base_port": base,
-                "zenoh_scenario": "frozen",
-            }
-            run_id = api.post("/runs", json=body).json()["id"]
-            events = _Events(server, run_id)
-            _wait_run(api, run_id, lambda r: r["state"] == "running" and r["sim_time_s"] > 5)
-            drone.autopilot.stop()  # its loop ends: no telemetry, no observations; the token stays
-            lost = _wait_run(api, run_id, lambda r: r["drones"][1]["state"] == "lost", timeout_s=20)
-            assert lost["drones"][0]["state"] == "flying" and lost["drones"][1]["plan"] == []
-            reason = lost["drones"][1]["lost_reason"]
-            assert reason.startswith("silent: no telemetry for ")  # both stopped; telemetry is checked first
-            assert witness.wait(lambda i: i.alive() == {0, 1}, 5.0)  # alive on Zenoh all along
-            deadline = time.monotonic() + 30
-            while not any(r["reason"] == "drone_lost" for r in events.of("replan")):
-                assert time.monotonic() < deadline, events.items[-5:]
-                time.sleep(0.1)
-            replan = next(r for r in events.of("replan") if r["reason"] == "drone_lost")
-            assert set(replan["plans"]) == {"0"}
-            assert [(e["id"], e["reason"]) for e in events.of("drone_lost")] == [(1, reason)]
-            assert api.post(f"/runs/{run_id}/stop").json()["state"] == "stopped"
-    finally:
-        drone.stop()
-        session.close()
-        process.send_signal(signal.SIGTERM)
+    with external_swarm(endpoint, base, "frozen", "--ids", "0"):  # drone 0 and the world
+        session = open_client(endpoint)
+        truth = seeded_truth(5, 2, duration_s=120)
+        drone = SimulatedDrone(truth, 1, "frozen", session, mavlink_port=base + 1, home=DEFAULT_HOME, speedup=10)
+        drone.start()
         try:
-            process.wait(15)
+            with server.client() as api, ObservationIngest(session, "frozen") as witness:
+                team = _scenario(api, seed=5, n_drones=2, name="frozen")
+                body = {
+                    "scenario_id": team["id"],
+                    "t_final_s": 300,
+                    "t_update_s": 100,
+                    "swarm": "external",
+                    "zenoh": endpoint,
+                    "mavlink_base_port": base,
+                    "zenoh_scenario": "frozen",
+                }
+                run_id = api.post("/runs", json=body).json()["id"]
+                events = _Events(server, run_id)
+                _wait_run(api, run_id, lambda r: r["state"] == "running" and r["sim_time_s"] > 5)
+                drone.autopilot.stop()  # its loop ends: no telemetry, no observations; the token stays
+                lost = _wait_run(api, run_id, lambda r: r["drones"][1]["state"] == "lost", timeout_s=20)
+                assert lost["drones"][0]["state"] == "flying" and lost["drones"][1]["plan"] == []
+                reason = lost["drones"][1]["lost_reason"]
+                assert reason.startswith("silent: no telemetry for ")  # both stopped; telemetry is checked first
+                assert witness.wait(lambda i: i.alive() == {0, 1}, 5.0)  # alive on Zenoh all along
+                deadline = time.monotonic() + 30
+                while not any(r["reason"] == "drone_lost" for r in events.of("replan")):
+                    assert time.monotonic() < deadline, events.items[-5:]
+                    time.sleep(0.1)
+                replan = next(r for r in events.of("replan") if r["reason"] == "drone_lost")
+                assert set(replan["plans"]) == {"0"}
+                assert [(e["id"], e["reason"]) for e in events.of("drone_lost")] == [(1, reason)]
+                assert api.post(f"/runs/{run_id}/stop").json()["state"] == "stopped"
         finally:
-            for pid in [process.pid, info["world_pid"], *(d["pid"] for d in info["drones"])]:
-                if alive(pid):
-                    os.kill(pid, signal.SIGKILL)
+            drone.stop()
+            session.close()

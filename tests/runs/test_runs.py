@@ -9,8 +9,6 @@ import json
 import os
 import signal
 import socket
-import subprocess
-import sys
 import threading
 import time
 from collections.abc import Iterator
@@ -18,6 +16,7 @@ from collections.abc import Iterator
 import httpx
 import numpy as np
 import pytest
+import service_helpers
 from service_helpers import Server, alive
 
 from mission_service.runs.ingest import ObservationIngest
@@ -232,40 +231,8 @@ def test_a_runs_autopilots_ignore_partners_without_its_signing_key(server: Serve
 def external_swarm() -> Iterator[tuple[str, int, dict]]:
     """``mission-service swarm --listen`` (2 drones, seed 5, scenario key "ext"): (endpoint, base port, its JSON)."""
     endpoint, base = free_tcp_endpoint(), free_udp_base(2)
-    process = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "mission_service.cli",
-            "swarm",
-            "--drones",
-            "2",
-            "--seed",
-            "5",
-            "--scenario",
-            "ext",
-            "--zenoh",
-            endpoint,
-            "--listen",
-            "--mavlink-base-port",
-            str(base),
-            "--speedup",
-            "10",
-            "--duration",
-            "120",
-        ],
-        stdout=subprocess.PIPE,
-        text=True,
-    )
-    info = json.loads(process.stdout.readline())
-    yield endpoint, base, info
-    process.send_signal(signal.SIGTERM)
-    try:
-        process.wait(15)
-    finally:
-        for pid in [process.pid, info["world_pid"], *(d["pid"] for d in info["drones"])]:
-            if alive(pid):
-                os.kill(pid, signal.SIGKILL)
+    with service_helpers.external_swarm(endpoint, base, "ext") as info:
+        yield endpoint, base, info
 
 
 def test_an_external_swarm_bad_samples_are_counted_and_dropped_and_each_observation_taken_once(
