@@ -40,6 +40,7 @@ from protocols.zenoh import keys
 from protocols.zenoh.publishers import DroneLink
 from protocols.zenoh.session import free_tcp_endpoint, open_hub
 from sim.swarm.autopilot import SimulatedAutopilot
+from sim.swarm.drone import publish_telemetry
 from sim.swarm.launcher import seeded_truth
 from sim.swarm.world_process import WorldClock
 
@@ -115,18 +116,7 @@ class FloodDrone:
             t = (now - self._origin[0]) * SPEEDUP
             x, y, alt = self.autopilot.position_local
             if now >= next_telemetry:
-                ap = self.autopilot
-                self.link.publish_telemetry(
-                    t,
-                    x,
-                    y,
-                    alt,
-                    battery_pct=ap.battery_pct,
-                    armed=ap.armed,
-                    landed=ap.landed,
-                    mode=ap.mode.value,
-                    mission_item=max(ap.current_item, 0),
-                )
+                publish_telemetry(self.link, self.autopilot, t, x, y, alt)
                 next_telemetry = now + 0.2
             if self.flooding.is_set() and alt >= 1.0:
                 self.link.publish_observation(t, x, y, alt, 1.0, 1.0)

@@ -54,6 +54,21 @@ ACCEPTANCE_RADIUS_M = 1.0
 """The swarm's NAV_ACC_RAD, metres: its drones take off to 3 m and more."""
 
 
+def publish_telemetry(link: DroneLink, autopilot: SimulatedAutopilot, t: float, x: float, y: float, alt: float) -> None:
+    """Send ``autopilot``'s state at sim time ``t`` s and local position (x, y, alt) m."""
+    link.publish_telemetry(
+        t,
+        x,
+        y,
+        alt,
+        battery_pct=autopilot.battery_pct,
+        armed=autopilot.armed,
+        landed=autopilot.landed,
+        mode=autopilot.mode.value,
+        mission_item=max(autopilot.current_item, 0),
+    )
+
+
 class TruthSensor:
     """A camera reading the true world: visibility of the smoke and targets in view.
 
@@ -285,18 +300,7 @@ class SimulatedDrone:
             m, seen = self.sensor.read(t, x, y)
             self.link.publish_observation(t, x, y, alt, m, self.sensor.sensor.radius, seen)
         if telemetry:
-            ap = self.autopilot
-            self.link.publish_telemetry(
-                t,
-                x,
-                y,
-                alt,
-                battery_pct=ap.battery_pct,
-                armed=ap.armed,
-                landed=ap.landed,
-                mode=ap.mode.value,
-                mission_item=max(ap.current_item, 0),
-            )
+            publish_telemetry(self.link, self.autopilot, t, x, y, alt)
 
 
 def parse_home(text: str) -> Home:
