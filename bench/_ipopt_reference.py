@@ -86,8 +86,11 @@ def plan_ipopt(
     config: PlannerConfig,
     *,
     initial_guess: np.ndarray | None = None,
+    window_starts: np.ndarray | None = None,
 ) -> Plan:
-    """The former ``plan_ergodic`` (single integrator, default options), as a :class:`Plan`."""
+    """The former ``plan_ergodic`` (single integrator, default options, one window), as a :class:`Plan`."""
+    if window_starts is not None:
+        raise ValueError("the IPOPT reference plans on one distribution: window_starts must be None")
     n, t, k = len(starts), config.horizon, config.n_modes
     scale = float(max(extent))
     aspect = (extent[0] / scale, extent[1] / scale)

@@ -23,6 +23,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import time
 from collections.abc import Callable
+from dataclasses import replace
 from unittest import mock
 
 import numpy as np
@@ -34,7 +35,8 @@ from mission_service.planning.belief import UncertaintyMap
 from mission_service.planning.eid import compute_eid, normalise
 from mission_service.planning.episode import EpisodeConfig, run_episode
 from mission_service.planning.optimizer import Plan, PlannerConfig, plan_ergodic, shift_plan
-from sim.forecast_error import ForecastError, forecast_ensemble
+from mission_service.planning.windows import FORECAST_SCHEDULE, Schedule
+from sim.forecast_error import ForecastError, forecast_ensemble, perturbed_smoke
 from sim.world import generate_scenario, scenario_smoke
 
 Planner = Callable[..., Plan]
@@ -186,40 +188,93 @@ def loops(seeds: range) -> list[dict]:
     return rows
 
 
-def forecast_replans(seeds: range, repeats: int = 2) -> list[dict]:
-    """A 5-agent re-plan of ergodic-forecast (4 windows, K = 10, the forecast and 4 perturbed
-    forecasts) beside ergodic-shannon's (one window, K = 5), on the fair protocol's 5-drone maps
-    (158 m side, forecast frames every 2 s): the EIDs and the solve together."""
-    rows = []
+FULL_SCHEDULE = Schedule(continuation=None, stage_iterations=10, round_iterations=15)
+"""The one-window planner's solve schedule, as ergodic-forecast ran before it had its own."""
+
+
+def _fair_map(seed: int) -> tuple:
+    """A fair-protocol 5-drone map (158 m side, 20 targets): scenario, forecast, 4 perturbed
+    forecasts, the truth (another draw of the error) and V."""
     times = np.arange(0.0, 102.0, 2.0)
+    scenario = generate_scenario(seed, n_drones=5, shape=(158, 158), n_targets=20)
+    forecast = scenario_smoke(scenario, times)
+    members = forecast_ensemble(scenario, times, ForecastError(), 4, seed)
+    truth = perturbed_smoke(scenario, times, ForecastError().draw(scenario.fires, seed + 1))
+    return scenario, forecast, members, truth, UncertaintyMap.from_scenario(scenario).values
+
+
+def forecast_replans(seeds: range, repeats: int = 2) -> list[dict]:
+    """A 5-agent cold re-plan of ergodic-forecast (4 windows, K = 10, the forecast and 4 perturbed
+    forecasts) with its own solve schedule and with the one-window planner's, beside
+    ergodic-shannon's (one window, K = 5): seconds computing the EIDs and solving, iterations
+    and unit-square metric (medians over the maps)."""
+    cases = {
+        "ergodic-shannon": None,
+        "ergodic-forecast": FORECAST_SCHEDULE,
+        "ergodic-forecast, one-window schedule": FULL_SCHEDULE,
+    }
+    results: dict[str, dict[str, list[float]]] = {name: {} for name in cases}
     for seed in seeds:
-        scenario = generate_scenario(seed, n_drones=5, shape=(158, 158), n_targets=20)
-        forecast = scenario_smoke(scenario, times)
-        members = [forecast, *forecast_ensemble(scenario, times, ForecastError(), 4, seed)]
-        v = UncertaintyMap.from_scenario(scenario).values
-        shannon = EpisodeConfig(method="ergodic-shannon")
-        ours = EpisodeConfig(method="ergodic-forecast")
-        for name, config in (("ergodic-shannon", shannon), ("ergodic-forecast", ours)):
-            spent, iterations = [], []
+        scenario, forecast, members, _, v = _fair_map(seed)
+        for name, schedule in cases.items():
+            row = results[name]
+            eid_s, solve_s = [], []
             for _ in range(repeats):
                 tic = time.perf_counter()
-                if config.method == "ergodic-forecast":
-                    windows, phi = episode._forecast_windows(v, members, 20, config)
-                    plan = plan_ergodic(
-                        phi, scenario.starts, scenario.extent, config.forecast_planner, window_starts=windows
+                if schedule is None:
+                    config = EpisodeConfig(method="ergodic-shannon")
+                    phi, windows, planner = (
+                        normalise(compute_eid("shannon", v, forecast.frame(20.0))),
+                        None,
+                        config.planner,
                     )
                 else:
-                    phi = normalise(compute_eid("shannon", v, forecast.frame(20.0)))
-                    plan = plan_ergodic(phi, scenario.starts, scenario.extent, config.planner)
-                spent.append(time.perf_counter() - tic)
-                iterations.append(plan.iterations)
+                    config = EpisodeConfig(method="ergodic-forecast")
+                    windows, phi = episode._forecast_windows(v, [forecast, *members], 20, config)
+                    planner = replace(config.forecast_planner, **schedule)
+                eid_s.append(time.perf_counter() - tic)
+                plan = plan_ergodic(phi, scenario.starts, scenario.extent, planner, window_starts=windows)
+                solve_s.append(plan.seconds)
+            row.setdefault("EIDs s", []).append(float(np.median(eid_s)))
+            row.setdefault("solve s", []).append(float(np.median(solve_s)))
+            row.setdefault("iterations", []).append(plan.iterations)
+            row.setdefault("metric", []).append(plan.ergodic_metric_unit)
+    return [
+        {
+            "method": name,
+            "EIDs s": _spread(row["EIDs s"]),
+            "solve s": _spread(row["solve s"]),
+            "iterations": float(np.median(row["iterations"])),
+            "metric": f"{np.median(row['metric']):.2e}",
+        }
+        for name, row in results.items()
+    ]
+
+
+def forecast_loops(seeds: range) -> list[dict]:
+    """The full 5-agent closed loop (t_f = 100, t_u = 20, warm starts) on fair-protocol maps with
+    forecast error: ergodic-forecast with each schedule beside ergodic-shannon; planning
+    seconds per re-plan (solve and EIDs) and per loop."""
+    rows = []
+    for seed in seeds:
+        scenario, forecast, members, truth, _ = _fair_map(seed)
+        for name, method, schedule in (
+            ("ergodic-shannon", "ergodic-shannon", None),
+            ("ergodic-forecast", "ergodic-forecast", FORECAST_SCHEDULE),
+            ("ergodic-forecast, one-window schedule", "ergodic-forecast", FULL_SCHEDULE),
+        ):
+            config = EpisodeConfig(method=method)
+            with mock.patch.object(episode, "FORECAST_SCHEDULE", schedule or FORECAST_SCHEDULE):
+                result = run_episode(scenario, truth, config, forecast=forecast, ensemble=members)
             rows.append(
                 {
                     "method": name,
                     "seed": seed,
-                    "re-plan s": float(np.median(spent)),
-                    "iterations": int(np.median(iterations)),
-                    "metric": f"{plan.ergodic_metric_unit:.2e}",
+                    "re-plans": len(result.plans),
+                    "re-plan s (max)": float(np.max(result.replan_seconds)),
+                    "re-plan s (sum)": float(np.sum(result.replan_seconds)),
+                    "iterations (mean)": float(np.mean(result.iterations)),
+                    "reduction %": result.uncertainty_reduction_pct,
                 }
             )
     return rows
@@ -239,7 +294,12 @@ def main() -> None:
     print_table(loops(range(3)), "Full loop, 5 agents, t_f = 100, t_u = 20, horizon 40, K = 5")
     print_table(
         forecast_replans(range(HELD_OUT_SEED, HELD_OUT_SEED + 5)),
-        "One re-plan of ergodic-forecast (W = 4, K = 10, 5 forecasts) and ergodic-shannon, 5 agents",
+        "One cold re-plan of ergodic-forecast (W = 4, K = 10, 5 forecasts) and ergodic-shannon, 5 agents "
+        "(median [range] over 5 maps)",
+    )
+    print_table(
+        forecast_loops(range(HELD_OUT_SEED, HELD_OUT_SEED + 3)),
+        "Full loop with forecast error, 5 agents, t_f = 100, t_u = 20 (re-plan s: EIDs and solve)",
     )
 
 

@@ -1,13 +1,22 @@
 """Projected Newton minimisation over boxes, for Hessians that are block tridiagonal plus low rank.
 
-The variables are M stages of b numbers each, y (M, b), flattened stage-major. A model of the
-objective at y gives its value, its gradient and a positive semidefinite Hessian
-H = B + J^T J, where B is block tridiagonal (blocks (M, b, b) on the diagonal and (M - 1, b, b)
-coupling stage s to s + 1) and J (r, M b) has few rows. The Newton system is solved with the
-banded Cholesky factor U of B (B = U^T U) and the Woodbury identity, (B + J^T J)^-1 =
-B^-1 - B^-1 J^T (I + J B^-1 J^T)^-1 J B^-1: one forward substitution with r + 1 right-hand
-sides, X = U^-T J^T and w = U^-T g, gives J B^-1 J^T = X^T X and J B^-1 g = X^T w, so an
-iteration costs O(M b^3 + M b r^2 + r^3).
+The variables are C chains of S stages of b numbers each, y (C, S, b), flattened chain-major
+(stage index c S + s). A model of the objective at y gives its value, its gradient and a
+positive semidefinite Hessian H = B + J^T J, where B is block tridiagonal (blocks (C S, b, b) on
+the diagonal and (C S - 1, b, b) coupling stage s of a chain to s + 1 of the same chain) and J
+comes in blocks of rows, each touching one run of consecutive stages in every chain (a window
+of time across a team).
+
+The Newton system is solved one of two ways, whichever costs fewer flops:
+
+- Woodbury, for few rows r: with the banded Cholesky factor U of B (B = U^T U),
+  (B + J^T J)^-1 = B^-1 - B^-1 J^T (I + J B^-1 J^T)^-1 J B^-1; one forward substitution with
+  r + 1 right-hand sides, X = U^-T J^T and w = U^-T g, gives J B^-1 J^T = X^T X and
+  J B^-1 g = X^T w, so a step costs O(C S b r^2 + r^3).
+- By segments, for many rows that each touch a short run: ordered stage-major (index s C + c),
+  H is block tridiagonal over segments of stages that hold each block of rows, and consecutive
+  segments touch only through B's coupling of one stage to the next (C b x C b), so a block
+  Cholesky factorisation costs one dense factorisation per segment, O(sum (C b L)^3).
 
 Bounds are handled as in the projected Newton method of Bertsekas (1982): variables at a bound
 whose gradient points outwards are held there, the rest take a Newton step, projected back onto
@@ -24,7 +33,7 @@ from functools import lru_cache
 
 import numpy as np
 from scipy.linalg import LinAlgError, cholesky_banded
-from scipy.linalg.lapack import dtbtrs
+from scipy.linalg.lapack import dpotrf, dtbtrs, dtrtrs
 
 ARMIJO = 1e-4
 SHRINK = 0.3
@@ -34,23 +43,55 @@ MAX_TRIES = 12
 
 
 @dataclass(frozen=True)
+class RowBlock:
+    """Rows of J that touch stages ``first`` .. ``first + L - 1`` of every chain and no others.
+
+    Attributes
+    ----------
+    first : the first stage touched.
+    rows : (r, L, C, b) the rows' entries on those stages, stage-major.
+    """
+
+    first: int
+    rows: np.ndarray
+
+
+@dataclass(frozen=True)
 class Model:
     """A quadratic model of the objective at a point.
 
     Attributes
     ----------
     value : the objective.
-    gradient : (M b,) its gradient.
-    diag : (M, b, b) symmetric diagonal blocks of B.
-    off : (M - 1, b, b) blocks B[s, s + 1] (stage s to s + 1), zero between unrelated stages.
-    lowrank : (r, M b) J, the Hessian being B + J^T J.
+    gradient : (C S b,) its gradient.
+    diag : (C S, b, b) symmetric diagonal blocks of B.
+    off : (C S - 1, b, b) blocks B[i, i + 1] (stage i to i + 1), zero between chains.
+    lowrank : the blocks of rows of J, the Hessian being B + J^T J.
+    chains : C.
     """
 
     value: float
     gradient: np.ndarray
     diag: np.ndarray
     off: np.ndarray
-    lowrank: np.ndarray
+    lowrank: tuple[RowBlock, ...]
+    chains: int = 1
+
+    @property
+    def stages(self) -> int:
+        """S, stages per chain."""
+        return len(self.diag) // self.chains
+
+    def jacobian(self) -> np.ndarray:
+        """J (r, C S b), dense."""
+        c, s, b = self.chains, self.stages, self.diag.shape[1]
+        out = np.zeros((sum(len(block.rows) for block in self.lowrank), c, s, b))
+        row = 0
+        for block in self.lowrank:
+            r, length = len(block.rows), block.rows.shape[1]
+            out[row : row + r, :, block.first : block.first + length] = block.rows.transpose(0, 2, 1, 3)
+            row += r
+        return out.reshape(len(out), c * s * b)
 
 
 @dataclass(frozen=True)
@@ -88,15 +129,126 @@ def banded_upper(diag: np.ndarray, off: np.ndarray) -> np.ndarray:
     return ab
 
 
-def newton_direction(model: Model, free: np.ndarray, shift: float) -> np.ndarray:
-    """-(H_FF)^-1 g_F on the free variables (bool (M b,)), zero on the others.
+SEGMENT_OVERHEAD = 5e4
+"""Flops a dense factorisation of one segment is taken to cost on top of its arithmetic (the
+Python and LAPACK call overhead), when choosing between the two solves."""
 
-    Raises LinAlgError when B_FF + shift I is not positive definite.
+
+def _segments(model: Model) -> list[tuple[int, int]]:
+    """Stage ranges [a, e), in order, covering every stage, with each block of rows inside one:
+    the blocks' ranges (merged where they overlap), and each stage no block touches on its own.
+    Stage-major, H is block tridiagonal over them."""
+    spans = sorted((block.first, block.first + block.rows.shape[1]) for block in model.lowrank)
+    merged: list[tuple[int, int]] = []
+    for a, e in spans:
+        if merged and a < merged[-1][1]:
+            merged[-1] = (merged[-1][0], max(merged[-1][1], e))
+        elif e > a:
+            merged.append((a, e))
+    out: list[tuple[int, int]] = []
+    stage = 0
+    for a, e in merged:
+        out.extend((t, t + 1) for t in range(stage, a))
+        out.append((a, e))
+        stage = e
+    out.extend((t, t + 1) for t in range(stage, model.stages))
+    return out
+
+
+def _prefers_segments(model: Model) -> bool:
+    """Whether factorising H segment by segment costs fewer flops than Woodbury's solve."""
+    n, b = len(model.gradient), model.diag.shape[1]
+    r = sum(len(block.rows) for block in model.lowrank)
+    woodbury = n * (2 * b * (r + 1) + r * r) + r**3 / 3 + SEGMENT_OVERHEAD
+    width = model.chains * b
+    segments = sum(((e - a) * width) ** 3 / 3 + SEGMENT_OVERHEAD for a, e in _segments(model))
+    return segments < woodbury
+
+
+@lru_cache(maxsize=64)
+def _stage_chain(length: int, chains: int) -> tuple[np.ndarray, np.ndarray]:
+    """Stage and chain index (length C,) of each (stage, chain) pair, stage-major."""
+    at, ch = np.indices((length, chains))
+    return at.ravel(), ch.ravel()
+
+
+def _segment_direction(model: Model, free: np.ndarray, shift: float) -> np.ndarray:
+    """The Newton step by a block Cholesky factorisation of H, stage-major, over :func:`_segments`.
+
+    Consecutive segments are coupled only through B's blocks between the last stage of one and
+    the first stage of the next, so the factor's off-diagonal blocks are w x w (w = C b) and
+    each segment costs one dense factorisation of its own size.
     """
+    c, s, b = model.chains, model.stages, model.diag.shape[1]
+    w = c * b
+    diag = model.diag.reshape(c, s, b, b)
+    off = np.zeros((c, s, b, b))
+    off.reshape(-1, b, b)[:-1] = model.off  # off[k, t] joins stage t of chain k to t + 1
+    free3, grad3 = free.reshape(c, s, b), np.where(free, model.gradient, 0.0).reshape(c, s, b)
+    chain = np.arange(c)
+    factors: list[np.ndarray] = []
+    corners: list[np.ndarray] = []  # M^T of each segment but the first, coupling it to the one before
+    rhs: list[np.ndarray] = []
+    # dpotrf reads the lower triangle of a segment's block only, so B's upper blocks are left out
+    for k, (a, e) in enumerate(_segments(model)):
+        length = e - a
+        local = np.zeros((length, c, b, length, c, b))
+        at, ch = _stage_chain(length, c)
+        local[at, ch, :, at, ch, :] = diag[ch, a + at]
+        if length > 1:
+            at, ch = _stage_chain(length - 1, c)
+            local[at + 1, ch, :, at, ch, :] = np.swapaxes(off[ch, a + at], -1, -2)
+        h = local.reshape(length * w, length * w)
+        for block in model.lowrank:
+            if a <= block.first < e:
+                width = block.rows.shape[1] * w
+                jac = block.rows.reshape(len(block.rows), width)
+                first = (block.first - a) * w
+                h[first : first + width, first : first + width] += jac.T @ jac
+        held = ~free3[:, a:e].transpose(1, 0, 2).ravel()
+        h[held] = 0.0
+        h[:, held] = 0.0
+        diagonal = np.einsum("ii->i", h)
+        diagonal += shift * ~held
+        diagonal[held] = 1.0
+        corner = np.zeros((w, w))
+        if k > 0:
+            # B between the last stage of the previous segment and the first of this one
+            blocks = np.zeros((c, b, c, b))
+            blocks[chain, :, chain, :] = off[:, a - 1]
+            coupling = blocks.reshape(w, w)
+            coupling[~free3[:, a - 1].ravel()] = 0.0
+            coupling[:, ~free3[:, a].ravel()] = 0.0
+            corner, info = dtrtrs(factors[-1][-w:, -w:], coupling, lower=1)  # M^T = Lambda^-1 D
+            if info != 0:
+                raise LinAlgError(f"triangular solve failed (info {info})")
+            h[:w, :w] -= corner.T @ corner
+        factor, info = dpotrf(h, lower=1, clean=1, overwrite_a=1)
+        if info != 0:
+            raise LinAlgError(f"segment {k} of the Hessian is not positive definite (info {info})")
+        factors.append(factor)
+        corners.append(corner)
+        rhs.append(grad3[:, a:e].transpose(1, 0, 2).ravel())
+    # L y = g, then L^T x = y, segment by segment
+    for k in range(len(factors)):
+        if k > 0:
+            rhs[k][:w] -= corners[k].T @ rhs[k - 1][-w:]
+        rhs[k], _ = dtrtrs(factors[k], rhs[k], lower=1)
+    for k in reversed(range(len(factors))):
+        if k + 1 < len(factors):
+            rhs[k][-w:] -= corners[k + 1] @ rhs[k + 1][:w]
+        rhs[k], _ = dtrtrs(factors[k], rhs[k], lower=1, trans=1)
+    step = np.empty((c, s, b))
+    for (a, e), x in zip(_segments(model), rhs, strict=True):
+        step[:, a:e] = x.reshape(e - a, c, b).transpose(1, 0, 2)
+    return np.where(free, -step.ravel(), 0.0)
+
+
+def _woodbury_direction(model: Model, free: np.ndarray, shift: float) -> np.ndarray:
     ab = banded_upper(model.diag, model.off)
     held = ~free
     u = ab.shape[0] - 1
-    grad, jac = model.gradient, model.lowrank
+    grad, jac = model.gradient, model.jacobian()
     if held.any():
         for k in range(u):
             lag = u - k
@@ -106,7 +258,7 @@ def newton_direction(model: Model, free: np.ndarray, shift: float) -> np.ndarray
     ab[u] += shift * free
     # B = U^T U; with X = U^-T J^T and w = U^-T g: J B^-1 J^T = X^T X and J B^-1 g = X^T w
     upper = cholesky_banded(ab, check_finite=False)
-    rhs = np.empty((len(free), len(model.lowrank) + 1), order="F")
+    rhs = np.empty((len(free), len(jac) + 1), order="F")
     rhs[:, 0] = grad
     rhs[:, 1:] = jac.T
     forward, info = dtbtrs(upper, rhs, uplo="U", trans="T")
@@ -118,8 +270,22 @@ def newton_direction(model: Model, free: np.ndarray, shift: float) -> np.ndarray
     step, info = dtbtrs(upper, w - x @ s, uplo="U", trans="N")
     if info != 0:
         raise LinAlgError(f"banded triangular solve failed (info {info})")
-    step = -step
-    return np.where(free, step, 0.0)
+    return np.where(free, -step, 0.0)
+
+
+def newton_direction(model: Model, free: np.ndarray, shift: float, *, method: str | None = None) -> np.ndarray:
+    """-(H_FF)^-1 g_F on the free variables (bool (C S b,)), zero on the others.
+
+    ``method`` ("woodbury" or "segments") forces a way of solving; by default the cheaper one.
+    Raises LinAlgError when H_FF + shift I (Woodbury: B_FF + shift I) is not positive definite.
+    """
+    if method is None:
+        method = "segments" if _prefers_segments(model) else "woodbury"
+    if method == "segments":
+        return _segment_direction(model, free, shift)
+    if method == "woodbury":
+        return _woodbury_direction(model, free, shift)
+    raise ValueError(f"method must be 'woodbury' or 'segments', got {method!r}")
 
 
 def minimise(

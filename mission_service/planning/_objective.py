@@ -29,14 +29,24 @@ class Derivatives:
     value : E.
     gradient : (N, T, 2) dE / dz.
     curvature : (N, T, 2, 2) the per-point Hessian blocks (second derivatives of the cosines).
-    jacobian : (W m, N, T, 2) rows of J, for the m modes in use; E's Hessian is
-        J^T J + blockdiag(curvature).
+    jacobians : per window w, (m, L_w, N, 2) its m rows of J (one per mode in use) on the L_w
+        states of the window (time-major), J being zero elsewhere; E's Hessian is J^T J + blockdiag(curvature).
+    windows : (W,) the windows' time slices.
     """
 
     value: float
     gradient: np.ndarray
     curvature: np.ndarray
-    jacobian: np.ndarray
+    jacobians: tuple[np.ndarray, ...]
+    windows: tuple[slice, ...]
+
+    def jacobian(self) -> np.ndarray:
+        """J (W m, N T 2), dense."""
+        n, t = self.gradient.shape[:2]
+        out = np.zeros((len(self.windows), len(self.jacobians[0]), n, t, 2))
+        for w, (rows, window) in enumerate(zip(self.jacobians, self.windows, strict=True)):
+            out[w, :, :, window] = rows.transpose(0, 2, 1, 3)
+        return out.reshape(-1, n * t * 2)
 
 
 @dataclass(frozen=True)
@@ -72,56 +82,72 @@ class WindowedMetric:
         return [slice(int(a), int(b)) for a, b in zip(self.window_starts, ends, strict=True)]
 
     def _cosines(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """cos and sin of k pi z_i / a_i, each (K, 2, N, T), and the wavenumbers (2, K)."""
+        """cos and sin of k pi z_i / a_i, each (2, T, K, N), and the wavenumbers (2, K)."""
         k = self.n_modes
         base = np.pi / np.asarray(self.aspect, dtype=float)
         # e^{i k theta} as running products of e^{i theta}
-        powers = np.empty((k, 2, *z.shape[:-1]), dtype=complex)
-        powers[0] = 1.0
-        powers[1:] = np.exp(1j * base[:, None, None] * z.transpose(2, 0, 1))
-        np.cumprod(powers, axis=0, out=powers)
+        powers = np.empty((2, z.shape[1], k, z.shape[0]), dtype=complex)
+        powers[:, :, 0] = 1.0
+        powers[:, :, 1:] = np.exp(1j * base[:, None, None, None] * z.transpose(2, 1, 0)[:, :, None])
+        np.cumprod(powers, axis=2, out=powers)
         return powers.real, powers.imag, base[:, None] * np.arange(k)
 
-    def _residuals(
-        self, cx: np.ndarray, cy: np.ndarray, modes: np.ndarray
-    ) -> tuple[np.ndarray, list[slice], np.ndarray]:
-        """(c^w - psi^w) on the modes in use (W, K, K), the windows' time slices and state counts."""
-        slices = self._slices()
-        counts = np.array([self.n_agents * (s.stop - s.start) for s in slices], dtype=float)
-        k = self.n_modes
-        coeffs = np.stack([cy[..., s].reshape(k, -1) @ cx[..., s].reshape(k, -1).T for s in slices])
-        return (coeffs / counts[:, None, None] - self.target) * modes, slices, counts
+    def _residuals(self, cx: np.ndarray, cy: np.ndarray, modes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(c^w - psi^w) on the modes in use (W, K, K) from the cosines (T, K, N), and the
+        windows' state counts (W,)."""
+        ends = np.append(self.window_starts[1:], self.horizon)
+        counts = (self.n_agents * (ends - self.window_starts)).astype(float)
+        per_state = np.matmul(cy, cx.swapaxes(1, 2))  # (T, K_y, K_x), summed over agents
+        coeffs = np.add.reduceat(per_state, self.window_starts, axis=0)
+        return (coeffs / counts[:, None, None] - self.target) * modes, counts
 
     def value(self, z: np.ndarray, modes: np.ndarray) -> float:
         """E at points z (N, T, 2) over the modes in use (bool (K, K))."""
         cos, _, _ = self._cosines(z)
-        r, _, _ = self._residuals(cos[:, 0], cos[:, 1], modes)
+        r, _ = self._residuals(cos[0], cos[1], modes)
         return float(np.sum(self.window_weights[:, None, None] * self.weights * r * r))
 
     def derivatives(self, z: np.ndarray, modes: np.ndarray) -> Derivatives:
         """E, its gradient, per-point curvature and J at points z (N, T, 2), modes in use (K, K)."""
         cos, sin, wavenumbers = self._cosines(z)
-        cx, cy = cos[:, 0], cos[:, 1]  # (K, N, T)
-        dcx, dcy = -sin[:, 0] * wavenumbers[0, :, None, None], -sin[:, 1] * wavenumbers[1, :, None, None]
-        r, slices, counts = self._residuals(cx, cy, modes)
+        cx, cy = cos  # (T, K, N)
+        dcx, dcy = -sin * wavenumbers[:, None, :, None]
+        r, counts = self._residuals(cx, cy, modes)
         lam = self.window_weights[:, None, None] * self.weights
         value = float(np.sum(lam * r * r))
-        grad_c = 2.0 * lam * r / counts[:, None, None]
-        # per point, (K, N, T): G^T cy (sums over k_y), G cx (over k_x), G^T dcy
-        cy_g, cx_g, dcy_g = (np.empty_like(cx) for _ in range(3))
-        for w, s in enumerate(slices):
-            cy_g[..., s] = np.tensordot(grad_c[w].T, cy[..., s], axes=1)
-            cx_g[..., s] = np.tensordot(grad_c[w], cx[..., s], axes=1)
-            dcy_g[..., s] = np.tensordot(grad_c[w].T, dcy[..., s], axes=1)
-        gradient = np.stack([np.sum(cy_g * dcx, 0), np.sum(cx_g * dcy, 0)], axis=-1)
-        curvature = np.empty((*z.shape, 2))
-        curvature[..., 0, 0] = -np.sum(cy_g * cx * wavenumbers[0, :, None, None] ** 2, 0)
-        curvature[..., 1, 1] = -np.sum(cx_g * cy * wavenumbers[1, :, None, None] ** 2, 0)
-        curvature[..., 0, 1] = curvature[..., 1, 0] = np.sum(dcy_g * dcx, 0)
+        slices = self._slices()
+        window = np.repeat(np.arange(len(slices)), [s.stop - s.start for s in slices])  # (T,)
+        grad_c = (2.0 * lam * r / counts[:, None, None])[window]  # (T, K_y, K_x)
+        # per point, (T, K, N): G^T cy (summed over k_y), G cx (over k_x), G^T dcy
+        cy_g = np.matmul(grad_c.swapaxes(1, 2), cy)
+        cx_g = np.matmul(grad_c, cx)
+        dcy_g = np.matmul(grad_c.swapaxes(1, 2), dcy)
+        gradient = np.stack([np.sum(cy_g * dcx, 1), np.sum(cx_g * dcy, 1)], axis=-1).swapaxes(0, 1)
+        curvature = np.empty((z.shape[1], z.shape[0], 2, 2))
+        curvature[..., 0, 0] = -np.sum(cy_g * cx * wavenumbers[0, :, None] ** 2, 1)
+        curvature[..., 1, 1] = -np.sum(cx_g * cy * wavenumbers[1, :, None] ** 2, 1)
+        curvature[..., 0, 1] = curvature[..., 1, 0] = np.sum(dcy_g * dcx, 1)
+        return Derivatives(
+            value, gradient, curvature.swapaxes(0, 1), self._jacobians(cos, sin, wavenumbers, modes), tuple(slices)
+        )
+
+    def _jacobians(
+        self, cos: np.ndarray, sin: np.ndarray, wavenumbers: np.ndarray, modes: np.ndarray
+    ) -> tuple[np.ndarray, ...]:
+        """Per window, the rows of J (m, L_w, N, 2) from the cosines and sines (2, T, K, N)."""
         ky, kx = np.nonzero(modes)
-        jacobian = np.zeros((len(slices), len(ky), *z.shape))
-        for w, s in enumerate(slices):
-            scale = (np.sqrt(2.0 * lam[w, ky, kx]) / counts[w])[:, None, None]
-            jacobian[w, :, :, s, 0] = cy[ky][..., s] * dcx[kx][..., s] * scale
-            jacobian[w, :, :, s, 1] = dcy[ky][..., s] * cx[kx][..., s] * scale
-        return Derivatives(value, gradient, curvature, jacobian.reshape(-1, *z.shape))
+        t, n = cos.shape[1], cos.shape[3]
+        if len(ky) == 0:
+            return tuple(np.empty((0, s.stop - s.start, n, 2)) for s in self._slices())
+        # every mode of the smallest box holding the modes in use, (k_y, k_x, T, N, 2): the
+        # derivatives in x and y of cos(k_x ...) cos(k_y ...), each a k_y factor times a k_x one
+        ny, nx = ky.max() + 1, kx.max() + 1
+        lengths = np.diff(np.append(self.window_starts, self.horizon))
+        per_state = np.repeat(np.sqrt(2.0 * self.window_weights) / (self.n_agents * lengths), lengths)  # (T,)
+        x_factor = np.stack([-sin[0, :, :nx] * wavenumbers[0, :nx, None], cos[0, :, :nx]], axis=-1)
+        x_factor = (x_factor * per_state[:, None, None, None]).transpose(1, 0, 2, 3)
+        y_factor = np.stack([cos[1, :, :ny], -sin[1, :, :ny] * wavenumbers[1, :ny, None]], axis=-1)
+        box = y_factor.transpose(1, 0, 2, 3)[:, None] * x_factor[None]
+        box *= np.sqrt(self.weights[:ny, :nx])[..., None, None, None]
+        rows = box.reshape(ny * nx, t, n, 2) if modes[:ny, :nx].all() else box[ky, kx]
+        return tuple(rows[:, s] for s in self._slices())

@@ -33,7 +33,7 @@ from mission_service.planning.optimizer import (
     plan_ergodic,
     shift_plan,
 )
-from mission_service.planning.windows import FORECAST_WINDOWS, horizon_windows, window_targets
+from mission_service.planning.windows import FORECAST_SCHEDULE, FORECAST_WINDOWS, horizon_windows, window_targets
 from sim.forecast import SmokeForecast
 from sim.sensor import Sensor
 from sim.world import Scenario, move_targets, target_positions
@@ -116,8 +116,13 @@ class EpisodeConfig:
 
     @property
     def forecast_planner(self) -> PlannerConfig:
-        """``ergodic-forecast``'s planner: ``planner`` with its own K and R."""
-        return replace(self.planner, n_modes=self.forecast_modes, control_weight=self.forecast_control_weight)
+        """``ergodic-forecast``'s planner: ``planner`` with its own K, R and solve schedule."""
+        return replace(
+            self.planner,
+            n_modes=self.forecast_modes,
+            control_weight=self.forecast_control_weight,
+            **FORECAST_SCHEDULE,
+        )
 
     @property
     def eid_method(self) -> str:

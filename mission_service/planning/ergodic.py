@@ -20,9 +20,9 @@ states of all agents in the steps of window w (:func:`windowed_ergodic_metric`).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
-from scipy.fft import dctn
 
 from mission_service.planning._validate import check_grid
 
@@ -95,8 +95,17 @@ class Basis:
         ny, nx = p.shape
         if ny < self.n_modes or nx < self.n_modes:
             raise ValueError(f"phi of shape {p.shape} cannot resolve {self.n_modes} modes per axis")
-        d = dctn(p / p.sum(), type=2)[: self.n_modes, : self.n_modes] / 4.0
+        # the first K x K terms of the type-II DCT, as products with its cosines
+        d = _cell_cosines(ny, self.n_modes) @ (p / p.sum()) @ _cell_cosines(nx, self.n_modes).T
         return d / self.norms
+
+
+@lru_cache(maxsize=32)
+def _cell_cosines(cells: int, n_modes: int) -> np.ndarray:
+    """cos(pi k (i + 1/2) / n) (K, n): the modes at the centres of n cells along one axis."""
+    out = np.cos(np.pi * np.arange(n_modes)[:, None] * (np.arange(cells) + 0.5) / cells)
+    out.flags.writeable = False
+    return out
 
 
 def _check_trajectories(trajectories: np.ndarray) -> np.ndarray:

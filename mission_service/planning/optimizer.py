@@ -10,8 +10,10 @@ positions and velocities for double-integrator ones. Positions keep to the space
 bounds; the step (or speed and acceleration) bounds and the double integrator's dynamics are
 kept by an augmented Lagrangian, so the objective's Hessian is block tridiagonal over the
 stages plus the low-rank term J^T J of the metric (J: r = W K^2 rows, one per Fourier mode
-and window). Each Newton step solves that system exactly in O(N T (b^3 + r^2) + r^3) with a
-banded Cholesky factor and the Woodbury identity (:mod:`mission_service.planning._newton`);
+and window). Each Newton step solves that system exactly, in O(N T (b^3 + r^2) + r^3) with a
+banded Cholesky factor and the Woodbury identity, or, when the rows are many and each window's
+rows touch only its own states, with one dense Cholesky factor per window
+(:mod:`mission_service.planning._newton` takes the cheaper);
 there is nothing to build or compile per problem structure.
 
 Measured on 100 x 100 maps of 8 peaks (``bench/planner.py``, 5 maps, 2-core machine) against
@@ -57,13 +59,14 @@ FINAL_PENALTY = 2.0
 """Penalty weight of the first round on all modes; later rounds multiply it by ten while the
 violation falls less than fourfold in a round."""
 STAGE_ITERATIONS = 10
-"""Newton iterations per continuation stage."""
+"""Default most Newton iterations per continuation stage."""
 ROUND_ITERATIONS = 15
-"""Newton iterations per augmented-Lagrangian round on all modes."""
+"""Default most Newton iterations per augmented-Lagrangian round on all modes."""
 MAX_ROUNDS = 6
-"""Most augmented-Lagrangian rounds on all modes."""
+"""Most augmented-Lagrangian rounds on all modes, unless the plan still violates its constraints
+by more than MAX_VIOLATION: then rounds go on while iterations remain."""
 FEASIBILITY_TOL = 1e-6
-"""Relative constraint violation below which the rounds on all modes stop."""
+"""Default relative constraint violation below which the rounds on all modes stop."""
 INITIAL_SHIFT = 1e-3
 """Starting Levenberg-Marquardt shift, relative to the Hessian's mean diagonal."""
 MAX_VIOLATION = 1e-3
@@ -94,6 +97,12 @@ class PlannerConfig:
     max_iter : most Newton iterations in all.
     tol : a Newton stage stops when its predicted decrease falls below ``tol`` times the
         objective.
+    continuation : mode-continuation stages; None for 2, 3, 4, then every second bound up to
+        K (K = 10: 2, 3, 4, 6, 8, 10); s for s bounds from 2 to K evenly spaced in log K
+        (s = 3, K = 10: 2, 4, 10). Each stage fits the modes max(k_x, k_y) < its bound.
+    stage_iterations : most Newton iterations of a continuation stage.
+    round_iterations : most Newton iterations of an augmented-Lagrangian round on all modes.
+    feasibility_tol : relative constraint violation below which those rounds stop.
     """
 
     horizon: int = 40
@@ -105,6 +114,10 @@ class PlannerConfig:
     control_weight: float = 1e-4
     max_iter: int = 500
     tol: float = 1e-5
+    continuation: int | None = None
+    stage_iterations: int = STAGE_ITERATIONS
+    round_iterations: int = ROUND_ITERATIONS
+    feasibility_tol: float = FEASIBILITY_TOL
 
     def __post_init__(self) -> None:
         if self.horizon < 2:
@@ -125,6 +138,15 @@ class PlannerConfig:
             raise ValueError(f"max_iter must be at least 1, got {self.max_iter}")
         if not (np.isfinite(self.tol) and self.tol > 0):
             raise ValueError(f"tol must be positive, got {self.tol}")
+        if self.continuation is not None and self.continuation < 1:
+            raise ValueError(f"continuation must be at least 1 stage, got {self.continuation}")
+        if self.stage_iterations < 0 or self.round_iterations < 1:
+            raise ValueError(
+                f"stage_iterations must be >= 0 and round_iterations >= 1, got {self.stage_iterations}, "
+                f"{self.round_iterations}"
+            )
+        if not (0 < self.feasibility_tol <= MAX_VIOLATION):
+            raise ValueError(f"feasibility_tol must be in (0, {MAX_VIOLATION}], got {self.feasibility_tol}")
 
     def step_bound(self, extent: tuple[float, float]) -> float:
         """The maximum step in metres for a space of ``extent``."""
@@ -335,14 +357,23 @@ class _Formulation:
         diag[:, :-1] += pair_hess[:, 1:, :b, :b]
         off = np.zeros((n, t - 1, b, b))
         off[:, :-1] = pair_hess[:, 1:, :b, b:]
-        lowrank = np.zeros((len(d.jacobian), n, t - 1, b))
-        lowrank[..., :2] = d.jacobian[:, :, 1:]
+        # a window's rows on its free stages: state i is free stage i - 1, the start is fixed
+        blocks = []
+        for rows, window in zip(d.jacobians, d.windows, strict=True):
+            skip = 1 if window.start == 0 else 0
+            if window.stop - window.start <= skip:
+                continue
+            block = rows[:, skip:]
+            if b > 2:
+                block = np.concatenate([block, np.zeros((*block.shape[:-1], b - 2))], axis=-1)
+            blocks.append(_newton.RowBlock(window.start + skip - 1, block))
         return _newton.Model(
             value=value,
             gradient=grad.ravel(),
             diag=diag.reshape(-1, b, b),
             off=off.reshape(-1, b, b)[:-1],
-            lowrank=lowrank.reshape(len(lowrank), -1),
+            lowrank=tuple(blocks),
+            chains=n,
         )
 
     def _bound_derivatives(self, vectors: np.ndarray, bound: _Bound, active: np.ndarray):
@@ -387,10 +418,15 @@ class _Formulation:
             self.end_mult = self.end_mult + self.end_penalty * self._end(stages)
 
 
-def _mode_schedule(n_modes: int) -> list[int]:
-    """Continuation stages, each the bound on max(k_x, k_y) + 1 of the modes fitted: 2, 3, 4,
-    then every second one, ending with K (K = 10: 2, 3, 4, 6, 8, 10)."""
-    return sorted({*range(2, min(n_modes, 5)), *range(6, n_modes, 2), n_modes})
+def _mode_schedule(n_modes: int, stages: int | None = None) -> list[int]:
+    """Continuation stages, each the bound on max(k_x, k_y) + 1 of the modes fitted, ending with
+    K: 2, 3, 4, then every second one (K = 10: 2, 3, 4, 6, 8, 10); or ``stages`` bounds from 2
+    to K evenly spaced in log K (3 stages, K = 10: 2, 4, 10)."""
+    if stages is None:
+        return sorted({*range(2, min(n_modes, 5)), *range(6, n_modes, 2), n_modes})
+    if n_modes <= 2 or stages == 1:
+        return [n_modes]
+    return sorted({*np.floor(np.geomspace(2, n_modes, stages)).astype(int).tolist(), n_modes})
 
 
 def _solve(form: _Formulation, y0: np.ndarray, config: PlannerConfig) -> tuple[np.ndarray, int, bool]:
@@ -414,20 +450,24 @@ def _solve(form: _Formulation, y0: np.ndarray, config: PlannerConfig) -> tuple[n
     # penalties weigh the mean squared violation over the N (T - 1) steps, like the metric's mean
     per_step = 1.0 / (form.n * (form.t - 1))
     form.penalty = LOOSE_PENALTY * per_step
-    for top in _mode_schedule(k):
+    for top in _mode_schedule(k, config.continuation):
         form.modes = np.maximum(kx, ky) < top
-        run(STAGE_ITERATIONS)
+        run(config.stage_iterations)
     form.penalty = FINAL_PENALTY * per_step
-    converged, last = False, np.inf
-    for _ in range(MAX_ROUNDS):
-        converged = run(ROUND_ITERATIONS)
+    converged, last, rounds = False, np.inf, 0
+    while True:
+        converged = run(config.round_iterations)
+        rounds += 1
         violation = form.violation(y)
-        if violation <= FEASIBILITY_TOL:
+        if violation <= config.feasibility_tol:
+            break
+        # past MAX_ROUNDS, go on only while the plan would be refused and iterations remain
+        if rounds >= MAX_ROUNDS and (violation <= MAX_VIOLATION or used >= config.max_iter):
             break
         if violation > 0.25 * last:
             form.penalty *= 10.0
         last = violation
-    converged = converged and form.violation(y) <= FEASIBILITY_TOL
+    converged = converged and form.violation(y) <= config.feasibility_tol
     return y.reshape(form.n, form.t - 1, form.b), used, converged
 
 

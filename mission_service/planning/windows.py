@@ -14,6 +14,8 @@ nothing.
 
 from __future__ import annotations
 
+from typing import TypedDict
+
 import numpy as np
 
 from mission_service.planning.eid import EID_CUTOFF, ShannonOptions, eid_of_performance, normalise, sensor_performance
@@ -22,6 +24,19 @@ FORECAST_WINDOWS = 4
 """Windows ``ergodic-forecast`` cuts its horizon into (chosen on the tuning maps)."""
 ENSEMBLE_SIZE = 4
 """Perturbed forecasts ``ergodic-forecast`` weighs beside the forecast (its known error drawn again)."""
+
+
+class Schedule(TypedDict):
+    """A planner's solve schedule (:class:`~mission_service.planning.optimizer.PlannerConfig` fields)."""
+
+    continuation: int | None
+    stage_iterations: int
+    round_iterations: int
+
+
+FORECAST_SCHEDULE = Schedule(continuation=3, stage_iterations=3, round_iterations=5)
+"""``ergodic-forecast``'s solve: fewer continuation stages and iterations than a one-window plan; on the tuning maps its
+uncertainty reduction did not change while its Newton iterations fell from 92 to 37."""
 
 
 def horizon_windows(horizon: int, count: int) -> tuple[np.ndarray, np.ndarray]:

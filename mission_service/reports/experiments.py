@@ -97,7 +97,8 @@ RULES = {
         "the same horizon, maximum step (a tenth of the side) and re-plan period for every method",
         "ergodic-forecast: the horizon in 4 windows, each planned on the Shannon EID of V and the mean "
         "visibility of the forecast and 4 perturbed forecasts (the known error drawn again, never the "
-        "truth's draw) at the window's time; K = 10, R = 1e-3 (chosen on tuning maps, base seed 500)",
+        "truth's draw) at the window's time; K = 10, R = 1e-3, a solve of 3 continuation stages of 3 Newton "
+        "iterations and rounds of 5 (chosen on tuning maps, base seed 500)",
     ],
 }
 """Each protocol's rules, as table.md lists them."""

@@ -12,7 +12,7 @@ import numpy as np
 
 from mission_service import schemas
 from mission_service.planning.optimizer import PlannerConfig
-from mission_service.planning.windows import horizon_windows
+from mission_service.planning.windows import FORECAST_SCHEDULE, horizon_windows
 from mission_service.service.context import ServiceContext, frame_on_grid, load_map, nearest_frame
 from mission_service.service.errors import InputError, NotFound
 from mission_service.service.scenario_spec import ScenarioSpec
@@ -83,6 +83,8 @@ class Plans:
             for i, (x, y) in enumerate(starts):
                 if not (0 <= x <= extent[0] and 0 <= y <= extent[1]):
                     raise InputError(("body", "starts", i), f"({x:g}, {y:g}) lies outside the space {list(extent)}")
+            # a plan on the forecast's windows is ergodic-forecast's, solved on its schedule
+            schedule: dict[str, Any] = dict(FORECAST_SCHEDULE) if body.forecast_windows is not None else {}
             try:
                 config = PlannerConfig(
                     horizon=body.horizon,
@@ -91,6 +93,7 @@ class Plans:
                     dynamics=body.dynamics,
                     control_weight=body.control_weight,
                     max_iter=body.max_iter,
+                    **schedule,
                 )
             except ValueError as exc:
                 raise InputError(("body",), str(exc)) from None
@@ -116,6 +119,9 @@ class Plans:
                 "dynamics": config.dynamics,
                 "control_weight": config.control_weight,
                 "max_iter": config.max_iter,
+                "continuation": config.continuation,
+                "stage_iterations": config.stage_iterations,
+                "round_iterations": config.round_iterations,
             },
         }
 

@@ -9,6 +9,8 @@ import time
 import numpy as np
 from service_helpers import wait_plan
 
+from mission_service.planning.optimizer import MAX_ROUNDS
+from mission_service.planning.windows import FORECAST_SCHEDULE
 from mission_service.service.storage import SCHEMA_VERSION, Storage
 
 
@@ -35,6 +37,9 @@ def test_a_forecast_with_members_plans_each_window_on_their_smoke(api):
     a, b = np.array(single["result"]["trajectories"]), np.array(windowed["result"]["trajectories"])
     assert a.shape == b.shape == (2, 20, 2)
     assert not np.allclose(a, b)  # four windows of the forecast are not its frame at t
+    # solved on ergodic-forecast's short schedule: 3 continuation stages, then rounds of 5
+    limit = 3 * FORECAST_SCHEDULE["stage_iterations"] + MAX_ROUNDS * FORECAST_SCHEDULE["round_iterations"]
+    assert windowed["result"]["iterations"] <= limit
     bad = api.post("/plans", json={**body, "forecast_windows": 0})
     assert bad.status_code == 422 and "forecast_windows" in bad.text
 

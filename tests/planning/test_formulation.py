@@ -42,7 +42,8 @@ def _formulation(rng, dynamics, windows):
 
 
 def _dense(model):
-    return _banded_dense(model.diag, model.off) + model.lowrank.T @ model.lowrank
+    jac = model.jacobian()
+    return _banded_dense(model.diag, model.off) + jac.T @ jac
 
 
 def _banded_dense(diag, off):

@@ -43,7 +43,8 @@ def test_gradient_and_hessian_match_finite_differences(starts, weights):
     modes = rng.random((4, 4)) < 0.7
     z = rng.random((2, 9, 2)) * ASPECT
     d = metric.derivatives(z, modes)
-    hessian = d.jacobian.reshape(len(d.jacobian), -1).T @ d.jacobian.reshape(len(d.jacobian), -1)
+    jac = d.jacobian()
+    hessian = jac.T @ jac
     blocks = np.zeros((36, 36))
     for p in range(18):
         blocks[2 * p : 2 * p + 2, 2 * p : 2 * p + 2] = d.curvature.reshape(-1, 2, 2)[p]

@@ -3,14 +3,16 @@
 import numpy as np
 import pytest
 
+from mission_service.planning import optimizer
 from mission_service.planning.belief import gaussian_peak
-from mission_service.planning.ergodic import ergodic_metric
+from mission_service.planning.ergodic import ergodic_metric, windowed_ergodic_metric
 from mission_service.planning.optimizer import (
     PlannerConfig,
     PlanningError,
     plan_ergodic,
     shift_plan,
 )
+from mission_service.planning.windows import FORECAST_SCHEDULE
 
 EXTENT = (100.0, 80.0)
 SHAPE = (40, 50)
@@ -207,8 +209,71 @@ def test_bad_input_is_refused(phi, kwargs, match):
         ({"max_iter": 0}, "max_iter"),
         ({"bound": "box"}, "bound"),
         ({"bound": "axis", "dynamics": "double"}, "single-integrator"),
+        ({"continuation": 0}, "continuation"),
+        ({"stage_iterations": -1}, "stage_iterations"),
+        ({"round_iterations": 0}, "round_iterations"),
+        ({"feasibility_tol": 0.0}, "feasibility_tol"),
+        ({"feasibility_tol": 0.1}, "feasibility_tol"),
     ],
 )
 def test_bad_config_is_refused(kwargs, match):
     with pytest.raises(ValueError, match=match):
         PlannerConfig(**kwargs)
+
+
+@pytest.mark.parametrize(
+    "n_modes, stages, expected",
+    [
+        (10, None, [2, 3, 4, 6, 8, 10]),
+        (5, None, [2, 3, 4, 5]),
+        (10, 3, [2, 4, 10]),
+        (10, 2, [2, 10]),
+        (10, 1, [10]),
+        (12, 4, [2, 3, 6, 12]),
+        (2, 3, [2]),
+        (1, None, [1]),
+    ],
+)
+def test_continuation_stages_end_with_every_mode(n_modes, stages, expected):
+    assert optimizer._mode_schedule(n_modes, stages) == expected
+
+
+def test_the_forecast_schedule_keeps_every_constraint_of_a_windowed_plan(phi):
+    frames = np.stack([phi, phi[::-1], phi[:, ::-1], phi[::-1, ::-1]])
+    starts = np.array([[5.0, 5.0], [95.0, 5.0], [50.0, 75.0], [5.0, 75.0], [95.0, 75.0]])
+    full = PlannerConfig(horizon=40, n_modes=10)
+    fast = PlannerConfig(horizon=40, n_modes=10, **FORECAST_SCHEDULE)
+    slow, quick = plan_ergodic(frames, starts, EXTENT, full), plan_ergodic(frames, starts, EXTENT, fast)
+    assert quick.iterations < slow.iterations
+    steps = np.linalg.norm(np.diff(quick.trajectories, axis=1), axis=2)
+    assert steps.max() <= full.step_bound(EXTENT) * (1 + 1e-9)
+    np.testing.assert_allclose(quick.trajectories[:, 0], starts, atol=1e-6)
+    cold = _cold_metric(frames, starts)
+    assert quick.ergodic_metric < 0.5 * cold and slow.ergodic_metric < 0.5 * cold
+
+
+def _cold_metric(frames, starts):
+    """The windowed metric of the planner's straight-line start."""
+    guess = optimizer._cold_guess(starts, 40, PlannerConfig().step_bound(EXTENT), EXTENT)
+    return windowed_ergodic_metric(guess, frames, EXTENT, 10)
+
+
+def test_rounds_go_on_past_their_number_while_the_plan_would_be_refused(phi, monkeypatch):
+    # the loose continuation stages overstep the bound; one round of one iteration cannot repair it
+    monkeypatch.setattr(optimizer, "MAX_ROUNDS", 1)
+    starts = np.array([[5.0, 5.0], [95.0, 75.0]])
+    config = PlannerConfig(horizon=20, n_modes=5, continuation=2, stage_iterations=10, round_iterations=1)
+    violations = []
+    original = optimizer._Formulation.update_multipliers
+
+    def spy(form, y):
+        violations.append(form.violation(y))
+        original(form, y)
+
+    monkeypatch.setattr(optimizer._Formulation, "update_multipliers", spy)
+    plan = plan_ergodic(phi, starts, EXTENT, config)
+    rounds = violations[2:]  # after the two continuation stages
+    assert rounds[0] > optimizer.MAX_VIOLATION and len(rounds) > 1
+    assert rounds[-1] <= optimizer.MAX_VIOLATION
+    steps = np.linalg.norm(np.diff(plan.trajectories, axis=1), axis=2)
+    assert steps.max() <= config.step_bound(EXTENT) * (1 + 1e-9)
