@@ -189,8 +189,9 @@ def _segment_direction(model: Model, free: np.ndarray, shift: float) -> np.ndarr
     factors: list[np.ndarray] = []
     corners: list[np.ndarray] = []  # M^T of each segment but the first, coupling it to the one before
     rhs: list[np.ndarray] = []
+    segments = _segments(model)
     # dpotrf reads the lower triangle of a segment's block only, so B's upper blocks are left out
-    for k, (a, e) in enumerate(_segments(model)):
+    for k, (a, e) in enumerate(segments):
         length = e - a
         local = np.zeros((length, c, b, length, c, b))
         at, ch = _stage_chain(length, c)
@@ -239,7 +240,7 @@ def _segment_direction(model: Model, free: np.ndarray, shift: float) -> np.ndarr
             rhs[k][-w:] -= corners[k + 1] @ rhs[k + 1][:w]
         rhs[k], _ = dtrtrs(factors[k], rhs[k], lower=1, trans=1)
     step = np.empty((c, s, b))
-    for (a, e), x in zip(_segments(model), rhs, strict=True):
+    for (a, e), x in zip(segments, rhs, strict=True):
         step[:, a:e] = x.reshape(e - a, c, b).transpose(1, 0, 2)
     return np.where(free, -step.ravel(), 0.0)
 

@@ -16,6 +16,7 @@ Coefficient arrays are indexed [w, k_y, k_x].
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -77,9 +78,15 @@ class WindowedMetric:
         """K, modes per axis."""
         return self.weights.shape[0]
 
-    def _slices(self) -> list[slice]:
-        ends = [*self.window_starts[1:], self.horizon]
-        return [slice(int(a), int(b)) for a, b in zip(self.window_starts, ends, strict=True)]
+    @cached_property
+    def _lengths(self) -> np.ndarray:
+        """States per window (W,)."""
+        return np.diff(np.append(self.window_starts, self.horizon))
+
+    @cached_property
+    def _slices(self) -> tuple[slice, ...]:
+        """The windows' time slices."""
+        return tuple(slice(int(a), int(a + n)) for a, n in zip(self.window_starts, self._lengths, strict=True))
 
     def _cosines(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """cos and sin of k pi z_i / a_i, each (2, T, K, N), and the wavenumbers (2, K)."""
@@ -95,8 +102,7 @@ class WindowedMetric:
     def _residuals(self, cx: np.ndarray, cy: np.ndarray, modes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(c^w - psi^w) on the modes in use (W, K, K) from the cosines (T, K, N), and the
         windows' state counts (W,)."""
-        ends = np.append(self.window_starts[1:], self.horizon)
-        counts = (self.n_agents * (ends - self.window_starts)).astype(float)
+        counts = (self.n_agents * self._lengths).astype(float)
         per_state = np.matmul(cy, cx.swapaxes(1, 2))  # (T, K_y, K_x), summed over agents
         coeffs = np.add.reduceat(per_state, self.window_starts, axis=0)
         return (coeffs / counts[:, None, None] - self.target) * modes, counts
@@ -111,12 +117,12 @@ class WindowedMetric:
         """E, its gradient, per-point curvature and J at points z (N, T, 2), modes in use (K, K)."""
         cos, sin, wavenumbers = self._cosines(z)
         cx, cy = cos  # (T, K, N)
-        dcx, dcy = -sin * wavenumbers[:, None, :, None]
+        dcos = -sin * wavenumbers[:, None, :, None]
+        dcx, dcy = dcos
         r, counts = self._residuals(cx, cy, modes)
         lam = self.window_weights[:, None, None] * self.weights
         value = float(np.sum(lam * r * r))
-        slices = self._slices()
-        window = np.repeat(np.arange(len(slices)), [s.stop - s.start for s in slices])  # (T,)
+        window = np.repeat(np.arange(len(self._lengths)), self._lengths)  # (T,)
         grad_c = (2.0 * lam * r / counts[:, None, None])[window]  # (T, K_y, K_x)
         # per point, (T, K, N): G^T cy (summed over k_y), G cx (over k_x), G^T dcy
         cy_g = np.matmul(grad_c.swapaxes(1, 2), cy)
@@ -127,27 +133,23 @@ class WindowedMetric:
         curvature[..., 0, 0] = -np.sum(cy_g * cx * wavenumbers[0, :, None] ** 2, 1)
         curvature[..., 1, 1] = -np.sum(cx_g * cy * wavenumbers[1, :, None] ** 2, 1)
         curvature[..., 0, 1] = curvature[..., 1, 0] = np.sum(dcy_g * dcx, 1)
-        return Derivatives(
-            value, gradient, curvature.swapaxes(0, 1), self._jacobians(cos, sin, wavenumbers, modes), tuple(slices)
-        )
+        return Derivatives(value, gradient, curvature.swapaxes(0, 1), self._jacobians(cos, dcos, modes), self._slices)
 
-    def _jacobians(
-        self, cos: np.ndarray, sin: np.ndarray, wavenumbers: np.ndarray, modes: np.ndarray
-    ) -> tuple[np.ndarray, ...]:
-        """Per window, the rows of J (m, L_w, N, 2) from the cosines and sines (2, T, K, N)."""
+    def _jacobians(self, cos: np.ndarray, dcos: np.ndarray, modes: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Per window, the rows of J (m, L_w, N, 2) from the cosines and their derivatives (2, T, K, N)."""
         ky, kx = np.nonzero(modes)
         t, n = cos.shape[1], cos.shape[3]
         if len(ky) == 0:
-            return tuple(np.empty((0, s.stop - s.start, n, 2)) for s in self._slices())
+            return tuple(np.empty((0, length, n, 2)) for length in self._lengths)
         # every mode of the smallest box holding the modes in use, (k_y, k_x, T, N, 2): the
         # derivatives in x and y of cos(k_x ...) cos(k_y ...), each a k_y factor times a k_x one
         ny, nx = ky.max() + 1, kx.max() + 1
-        lengths = np.diff(np.append(self.window_starts, self.horizon))
+        lengths = self._lengths
         per_state = np.repeat(np.sqrt(2.0 * self.window_weights) / (self.n_agents * lengths), lengths)  # (T,)
-        x_factor = np.stack([-sin[0, :, :nx] * wavenumbers[0, :nx, None], cos[0, :, :nx]], axis=-1)
+        x_factor = np.stack([dcos[0, :, :nx], cos[0, :, :nx]], axis=-1)
         x_factor = (x_factor * per_state[:, None, None, None]).transpose(1, 0, 2, 3)
-        y_factor = np.stack([cos[1, :, :ny], -sin[1, :, :ny] * wavenumbers[1, :ny, None]], axis=-1)
+        y_factor = np.stack([cos[1, :, :ny], dcos[1, :, :ny]], axis=-1)
         box = y_factor.transpose(1, 0, 2, 3)[:, None] * x_factor[None]
         box *= np.sqrt(self.weights[:ny, :nx])[..., None, None, None]
         rows = box.reshape(ny * nx, t, n, 2) if modes[:ny, :nx].all() else box[ky, kx]
-        return tuple(rows[:, s] for s in self._slices())
+        return tuple(rows[:, s] for s in self._slices)
