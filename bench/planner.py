@@ -23,7 +23,6 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import time
 from collections.abc import Callable
-from dataclasses import replace
 from unittest import mock
 
 import numpy as np
@@ -34,7 +33,14 @@ from mission_service.planning import episode
 from mission_service.planning.belief import UncertaintyMap
 from mission_service.planning.eid import compute_eid, normalise
 from mission_service.planning.episode import EpisodeConfig, run_episode
-from mission_service.planning.optimizer import Plan, PlannerConfig, plan_ergodic, shift_plan
+from mission_service.planning.optimizer import (
+    ROUND_ITERATIONS,
+    STAGE_ITERATIONS,
+    Plan,
+    PlannerConfig,
+    plan_ergodic,
+    shift_plan,
+)
 from mission_service.planning.windows import FORECAST_SCHEDULE, Schedule
 from sim.forecast_error import ForecastError, forecast_ensemble, perturbed_smoke
 from sim.world import generate_scenario, scenario_smoke
@@ -188,12 +194,13 @@ def loops(seeds: range) -> list[dict]:
     return rows
 
 
-FULL_SCHEDULE = Schedule(continuation=None, stage_iterations=10, round_iterations=15)
+FULL_SCHEDULE = Schedule(continuation=None, stage_iterations=STAGE_ITERATIONS, round_iterations=ROUND_ITERATIONS)
 """The one-window planner's solve schedule, as ergodic-forecast ran before it had its own."""
 
 
 def _fair_map(seed: int) -> tuple:
-    """A fair-protocol 5-drone map (158 m side, 20 targets): scenario, forecast, 4 perturbed
+    """A 5-drone map of 158 x 158 1 m cells with 20 targets (the fair protocol's density of
+    targets, on a larger map than its 100 cells a side): scenario, forecast, 4 perturbed
     forecasts, the truth (another draw of the error) and V."""
     times = np.arange(0.0, 102.0, 2.0)
     scenario = generate_scenario(seed, n_drones=5, shape=(158, 158), n_targets=20)
@@ -229,9 +236,9 @@ def forecast_replans(seeds: range, repeats: int = 2) -> list[dict]:
                         config.planner,
                     )
                 else:
-                    config = EpisodeConfig(method="ergodic-forecast")
+                    config = EpisodeConfig(method="ergodic-forecast", forecast_schedule=schedule)
                     windows, phi = episode._forecast_windows(v, [forecast, *members], 20, config)
-                    planner = replace(config.forecast_planner, **schedule)
+                    planner = config.forecast_planner
                 eid_s.append(time.perf_counter() - tic)
                 plan = plan_ergodic(phi, scenario.starts, scenario.extent, planner, window_starts=windows)
                 solve_s.append(plan.seconds)
@@ -258,14 +265,15 @@ def forecast_loops(seeds: range) -> list[dict]:
     rows = []
     for seed in seeds:
         scenario, forecast, members, truth, _ = _fair_map(seed)
-        for name, method, schedule in (
-            ("ergodic-shannon", "ergodic-shannon", None),
-            ("ergodic-forecast", "ergodic-forecast", FORECAST_SCHEDULE),
-            ("ergodic-forecast, one-window schedule", "ergodic-forecast", FULL_SCHEDULE),
+        for name, config in (
+            ("ergodic-shannon", EpisodeConfig(method="ergodic-shannon")),
+            ("ergodic-forecast", EpisodeConfig(method="ergodic-forecast")),
+            (
+                "ergodic-forecast, one-window schedule",
+                EpisodeConfig(method="ergodic-forecast", forecast_schedule=FULL_SCHEDULE),
+            ),
         ):
-            config = EpisodeConfig(method=method)
-            with mock.patch.object(episode, "FORECAST_SCHEDULE", schedule or FORECAST_SCHEDULE):
-                result = run_episode(scenario, truth, config, forecast=forecast, ensemble=members)
+            result = run_episode(scenario, truth, config, forecast=forecast, ensemble=members)
             rows.append(
                 {
                     "method": name,

@@ -33,7 +33,13 @@ from mission_service.planning.optimizer import (
     plan_ergodic,
     shift_plan,
 )
-from mission_service.planning.windows import FORECAST_SCHEDULE, FORECAST_WINDOWS, horizon_windows, window_targets
+from mission_service.planning.windows import (
+    FORECAST_SCHEDULE,
+    FORECAST_WINDOWS,
+    Schedule,
+    horizon_windows,
+    window_targets,
+)
 from sim.forecast import SmokeForecast
 from sim.sensor import Sensor
 from sim.world import Scenario, move_targets, target_positions
@@ -84,6 +90,8 @@ class EpisodeConfig:
         the EID of the forecast of its own time.
     forecast_modes, forecast_control_weight : ``ergodic-forecast``'s K and R (its horizon and
         maximum step are ``planner``'s), chosen on the tuning maps (docs/experiments.md).
+    forecast_schedule : ``ergodic-forecast``'s solve schedule (continuation stages and
+        iterations), likewise.
     seed : seed of the targets' motion.
     """
 
@@ -100,6 +108,7 @@ class EpisodeConfig:
     forecast_windows: int = FORECAST_WINDOWS
     forecast_modes: int = 10
     forecast_control_weight: float = 1e-3
+    forecast_schedule: Schedule = field(default_factory=lambda: Schedule(**FORECAST_SCHEDULE))
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -121,7 +130,7 @@ class EpisodeConfig:
             self.planner,
             n_modes=self.forecast_modes,
             control_weight=self.forecast_control_weight,
-            **FORECAST_SCHEDULE,
+            **self.forecast_schedule,
         )
 
     @property

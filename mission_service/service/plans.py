@@ -6,6 +6,7 @@ import asyncio
 import time
 import uuid
 from concurrent.futures import Future
+from dataclasses import asdict
 from typing import Any
 
 import numpy as np
@@ -112,17 +113,7 @@ class Plans:
             "method": body.eid,
             "starts": starts,
             "extent": extent,
-            "config": {
-                "horizon": config.horizon,
-                "n_modes": config.n_modes,
-                "max_step": config.max_step,
-                "dynamics": config.dynamics,
-                "control_weight": config.control_weight,
-                "max_iter": config.max_iter,
-                "continuation": config.continuation,
-                "stage_iterations": config.stage_iterations,
-                "round_iterations": config.round_iterations,
-            },
+            "config": asdict(config),
         }
 
         def on_event(event: dict) -> None:
