@@ -70,7 +70,7 @@ from typing import Any, TypeGuard
 import zenoh
 
 from protocols.zenoh import keys
-from protocols.zenoh.integrity import verify
+from protocols.zenoh.integrity import attachment_tag, verify
 from protocols.zenoh.messages import (
     MAX_PAYLOAD_BYTES,
     Clock,
@@ -87,7 +87,6 @@ __all__ = ["DroneJoined", "DroneLost", "DroneState", "Event", "IngestStats", "Ob
 
 _MAX_REMEMBERED_GAP = 100_000
 _LIVELINESS = "liveliness"
-_MAX_ATTACHMENT = 64
 
 MAX_QUEUED = 100_000
 """Raw samples that may wait for the worker; more are dropped (liveliness changes have
@@ -310,8 +309,7 @@ class ObservationIngest:
             if len(sample.payload) > MAX_PAYLOAD_BYTES:  # never copied, never queued
                 self._drop("oversized")
                 return
-            attachment = sample.attachment
-            tag = None if attachment is None or len(attachment) > _MAX_ATTACHMENT else attachment.to_bytes()
+            tag = attachment_tag(sample.attachment)
             payload = sample.payload.to_bytes()
             enqueue((str(sample.key_expr), (payload, tag), time.monotonic()), len(payload) + _ITEM_BYTES, 0)
 

@@ -61,7 +61,7 @@ from mission_service.planning.windows import ENSEMBLE_SIZE, FORECAST_WINDOWS
 from mission_service.runs.config import WatchdogSettings
 from mission_service.runs.ingest import DroneJoined, DroneLost, ObservationIngest
 from mission_service.runs.missions import MIN_SPEED_M_S, drone_altitude, timed_mission
-from mission_service.runs.progress import INGEST_COUNTERS, Track
+from mission_service.runs.progress import INGEST_COUNTERS, OBSERVATION_COUNTERS, Track
 from mission_service.runs.steps import Step, StepBinner
 from mission_service.runs.store import RunRow, RunStore
 from mission_service.runs.swarm_link import SwarmLink, run_folder, truth_for
@@ -168,9 +168,7 @@ class RunLoop:
         self.targets: dict[str, list[float]] = dict(p["targets"])
         self.latency_s: float | None = p["latency_s"]
         self.timings: list[dict] = list(p["replan_timings"])
-        self.counts_base = {
-            name: p["observations"].get(name, 0) for name in ("applied", *INGEST_COUNTERS, "measurements", "late")
-        }
+        self.counts_base = {name: p["observations"].get(name, 0) for name in OBSERVATION_COUNTERS}
         self.measurements = self.counts_base["measurements"]
         self.applied = self.counts_base["applied"]
         self.binner = StepBinner(lag_s=max(1.0, 0.3 * self.request.speedup), first=p["step"] + 1)

@@ -29,6 +29,8 @@ INGEST_COUNTERS = (
 )
 """What the ingest refused or found missing (:class:`~mission_service.runs.ingest.IngestStats`);
 ``applied`` counts what the loop took from it."""
+OBSERVATION_COUNTERS = ("applied", *INGEST_COUNTERS, "measurements", "late")
+"""A run's ``observations`` counters: those and what the loop applied, measured and found late."""
 
 
 @dataclass
@@ -119,7 +121,7 @@ def initial_progress(spec: ScenarioSpec, n_drones: int) -> dict:
         "targets": {},
         "latency_s": None,
         "replan_timings": [],
-        "observations": dict.fromkeys(("applied", *INGEST_COUNTERS, "measurements", "late"), 0),
+        "observations": dict.fromkeys(OBSERVATION_COUNTERS, 0),
         "swarm": {
             "mode": "own",
             "zenoh": None,

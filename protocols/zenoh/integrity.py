@@ -26,7 +26,9 @@ from __future__ import annotations
 import hashlib
 import hmac
 
-__all__ = ["KEY_BYTES", "TAG_BYTES", "seal", "verify"]
+import zenoh
+
+__all__ = ["KEY_BYTES", "TAG_BYTES", "attachment_tag", "seal", "verify"]
 
 KEY_BYTES = 32
 TAG_BYTES = 16
@@ -49,3 +51,9 @@ def seal(key: bytes, key_expr: str, payload: bytes) -> bytes:
 def verify(key: bytes, key_expr: str, payload: bytes, tag: bytes | None) -> bool:
     """Whether ``tag`` is ``payload``'s on ``key_expr`` under ``key`` (constant time)."""
     return tag is not None and hmac.compare_digest(seal(key, key_expr, payload), tag)
+
+
+def attachment_tag(attachment: zenoh.ZBytes | None) -> bytes | None:
+    """The tag a sample's attachment may carry: its bytes, or None when it has none or one
+    longer than a tag (then never copied)."""
+    return None if attachment is None or len(attachment) > TAG_BYTES else attachment.to_bytes()

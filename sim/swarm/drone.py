@@ -36,7 +36,7 @@ import zenoh
 from protocols.mavlink import Home
 from protocols.mavlink.signing import read_signing_key
 from protocols.zenoh import keys
-from protocols.zenoh.integrity import TAG_BYTES, verify
+from protocols.zenoh.integrity import attachment_tag, verify
 from protocols.zenoh.messages import Clock, MessageError, TargetMoved, decode
 from protocols.zenoh.publishers import DroneLink
 from protocols.zenoh.session import load_config, open_client, parse_endpoint
@@ -206,8 +206,7 @@ class SimulatedDrone:
         put = self._inbox.put
 
         def on_sample(sample: zenoh.Sample) -> None:
-            attachment = sample.attachment
-            tag = None if attachment is None or len(attachment) > TAG_BYTES else attachment.to_bytes()
+            tag = attachment_tag(sample.attachment)
             put((str(sample.key_expr), sample.payload.to_bytes(), tag, time.monotonic()))
 
         self._subscribers = [

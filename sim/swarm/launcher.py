@@ -236,8 +236,7 @@ class Swarm:
             "--start-timeout",
             repr(c.start_timeout_s),
         ]
-        sealed = ["--world-key-file", c.world_key_file] if c.world_key_file else []
-        return command + (["--listen"] if c.listen else []) + self._zenoh_config() + sealed
+        return command + (["--listen"] if c.listen else []) + self._zenoh_config() + self._world_key()
 
     def _drone_command(self, drone_id: int) -> list[str]:
         c = self.config
@@ -268,8 +267,11 @@ class Swarm:
             repr(c.min_altitude_m),
             *self._zenoh_config(),
             *(["--mavlink-signing-key-file", c.mavlink_signing_key_file] if c.mavlink_signing_key_file else []),
-            *(["--world-key-file", c.world_key_file] if c.world_key_file else []),
+            *self._world_key(),
         ]
 
     def _zenoh_config(self) -> list[str]:
         return ["--zenoh-config", self.config.zenoh_config] if self.config.zenoh_config else []
+
+    def _world_key(self) -> list[str]:
+        return ["--world-key-file", self.config.world_key_file] if self.config.world_key_file else []
