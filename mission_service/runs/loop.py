@@ -207,8 +207,10 @@ class RunLoop:
 
     async def stop(self, reason: str) -> None:
         """End the loop: ``"stopped"`` (a user's stop: the run ends) or ``"suspended"`` (the
-        service shuts down: the run stays unfinished in storage, to resume)."""
-        if self._ending is None:
+        service shuts down: the run stays unfinished in storage, to resume). A run that has
+        already ended is not interrupted: its teardown (the swarm stopped, its folder removed)
+        is waited for."""
+        if self._ending is None and self.state not in TERMINAL:
             self._ending = reason
             self.task.cancel()
         await asyncio.shield(self.task)
